@@ -1,0 +1,26 @@
+"""ROS subcommands of ``drdmp``, registered through the ``drdmp.cli`` entry point."""
+
+from __future__ import annotations
+
+import argparse
+
+
+def _cmd_probe(args: argparse.Namespace) -> int:
+    """Run a probe pair in this process tree to check DDS between two processes."""
+    from drdmp_ros._probe_pair import run_probe_pair
+
+    return run_probe_pair(timeout=args.timeout)
+
+
+def register(sub: argparse._SubParsersAction) -> None:
+    """Add the ROS subcommands to the ``drdmp`` parser."""
+    p = sub.add_parser(
+        "doctor",
+        help="check that two processes exchange a message and a service call over DDS",
+        description=(
+            "Start a probe server and a probe checker as two processes on the current "
+            "ROS_DOMAIN_ID and report whether they found each other, and how fast."
+        ),
+    )
+    p.add_argument("--timeout", type=float, default=15.0, help="seconds to wait (default 15)")
+    p.set_defaults(func=_cmd_probe)

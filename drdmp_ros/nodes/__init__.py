@@ -1,0 +1,1 @@
+"""rclpy node executables of drdmp_ros (one module per node)."""

@@ -1,0 +1,22 @@
+"""ament_python package drdmp_core, built from the repository's drdmp_core/ sources (a symlink)."""
+
+from setuptools import find_packages, setup
+
+package_name = "drdmp_core"
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=[package_name, package_name + ".*"]),
+    package_data={package_name: ["data/*"]},
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=False,
+    maintainer="drdmp maintainers",
+    maintainer_email="drdmp-maintainers@users.noreply.github.com",
+    description="ROS-free dimensionality-reduced DMP library",
+    license="Apache-2.0",
+)

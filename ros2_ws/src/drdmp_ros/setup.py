@@ -1,0 +1,28 @@
+"""ament_python package drdmp_ros, built from the repository's drdmp_ros/ sources (a symlink)."""
+
+from setuptools import find_packages, setup
+
+package_name = "drdmp_ros"
+
+# Node executables: `ros2 run drdmp_ros <name>` on a full ROS 2 install, and
+# install/drdmp_ros/lib/drdmp_ros/<name> in the colcon install tree everywhere.
+NODES = {
+    "probe": "drdmp_ros.nodes.probe:main",
+}
+
+setup(
+    name=package_name,
+    version="0.1.0",
+    packages=find_packages(include=[package_name, package_name + ".*"]),
+    data_files=[
+        ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
+        ("share/" + package_name, ["package.xml"]),
+    ],
+    install_requires=["setuptools"],
+    zip_safe=True,
+    maintainer="drdmp maintainers",
+    maintainer_email="drdmp-maintainers@users.noreply.github.com",
+    description="rclpy nodes for dimensionality-reduced DMP learning on two WAM arms",
+    license="Apache-2.0",
+    entry_points={"console_scripts": [f"{k} = {v}" for k, v in NODES.items()]},
+)
