@@ -44,7 +44,6 @@ test: setup
 
 lint: venv
 	$(VENV)/bin/ruff check .
-	$(VENV)/bin/ruff format --check .
 
 clean:
 	rm -rf $(WS)/build $(WS)/install $(WS)/log

@@ -6,7 +6,7 @@ import argparse
 
 
 def run_demo(args: argparse.Namespace) -> int:
-    """Check the ROS 2 set-up with a probe pair (learning demo arrives with drdmp_core's learner)."""
+    """Check the ROS 2 set-up with a probe pair."""
     try:
         from drdmp_ros._probe_pair import run_probe_pair
     except ImportError as exc:

@@ -66,7 +66,9 @@ def as_array(
     try:
         a = np.asarray(value, dtype=dtype)
     except (TypeError, ValueError) as exc:
-        raise ValueError(f"{name}: expected a numeric array, got {type(value).__name__} ({exc})")
+        raise ValueError(
+            f"{name}: expected a numeric array, got {type(value).__name__} ({exc})"
+        ) from None
     if shape is not None:
         ok = a.ndim == len(shape) and all(
             s is None or isinstance(s, str) or a.shape[i] == s for i, s in enumerate(shape)
