@@ -1,0 +1,175 @@
+"""Tests of the ask/tell episodic policy search (REPS / PI-BB / rank weights)."""
+
+from __future__ import annotations
+
+import json
+
+import numpy as np
+import pytest
+
+from drdmp_core._reps import weights_kl
+from drdmp_core._search import EpisodicSearch
+
+N_DIM = 10
+
+
+def _toy_rewards(X, x_star):
+    """R = -||x - x*||^2 for each row of X (shape (K, n))."""
+    return -np.sum((X - x_star) ** 2, axis=1)
+
+
+def _run(rule, seed, epochs, n_samples=30, reuse=2):
+    x_star = np.random.default_rng(10_000 + seed).normal(size=N_DIM)
+    search = EpisodicSearch(
+        np.zeros(N_DIM),
+        np.eye(N_DIM),
+        n_samples,
+        rule,
+        reuse=reuse,
+        rng=np.random.default_rng(seed),
+    )
+    curve = []
+    for _ in range(epochs):
+        X = search.ask()
+        R = _toy_rewards(X, x_star)
+        curve.append(R.mean())
+        search.tell(R)
+    return np.array(curve), search, x_star
+
+
+@pytest.mark.parametrize("rule", ["reps", "pibb", "rank"])
+def test_search_improves_on_quadratic_task(rule):
+    """Averaged over 4 seeds, the last 5 epochs' mean reward is > 5x better than the first's.
+
+    The initial expected reward is -(||x*||^2 + tr(Sigma0)) ~ -20; a random walk cannot get this.
+    """
+    first, last, final_err = [], [], []
+    for seed in range(4):
+        curve, search, x_star = _run(rule, seed, epochs=60)
+        first.append(curve[0])
+        last.append(curve[-5:].mean())
+        final_err.append(np.sum((search.mu - x_star) ** 2))
+    first, last = np.mean(first), np.mean(last)
+    assert first < -10
+    assert last > first / 5, (rule, first, last)
+    # The mean moved towards the optimum: squared error far below the initial ||x*||^2 ~ 10.
+    assert np.mean(final_err) < 2.0, (rule, final_err)
+
+
+def test_reps_update_uses_buffer_and_respects_kl_bound():
+    rng = np.random.default_rng(5)
+    search = EpisodicSearch(np.zeros(3), np.eye(3), 8, "reps", epsilon=0.3, reuse=2, rng=rng)
+    assert search.eta is None
+    batches, rewards = [], []
+    for _ in range(5):
+        X = search.ask()
+        R = -np.sum(X**2, axis=1)
+        batches.append(X)
+        rewards.append(R)
+        search.tell(R)
+        assert search.eta is not None and search.eta > 0
+    state = search.get_state()
+    # The buffer holds the current and the last `reuse` = 2 batches.
+    assert state["buffer_samples"].shape == (3, 8, 3)
+    np.testing.assert_array_equal(state["buffer_samples"], np.stack(batches[-3:]))
+    np.testing.assert_array_equal(state["buffer_rewards"], np.stack(rewards[-3:]))
+    # Independent recomputation of the last update from the 24 buffered samples.
+    X = np.concatenate(batches[-3:])
+    R = np.concatenate(rewards[-3:])
+    w = np.exp((R - R.max()) / search.eta)
+    w /= w.sum()
+    assert weights_kl(w) <= 0.3 + 1e-9
+    mu_ref = w @ X
+    np.testing.assert_allclose(search.mu, mu_ref, rtol=1e-10, atol=1e-12)
+    D = X - mu_ref
+    V1, V2 = w.sum(), np.sum(w**2)
+    Sigma_ref = (D * w[:, None]).T @ D / (V1 - V2 / V1)
+    np.testing.assert_allclose(search.Sigma, Sigma_ref, rtol=1e-6, atol=1e-12)
+
+
+@pytest.mark.parametrize("rule", ["reps", "pibb", "rank"])
+def test_resume_is_bit_for_bit(rule):
+    def drive(search, x_star, epochs):
+        out = []
+        for _ in range(epochs):
+            X = search.ask()
+            search.tell(_toy_rewards(X, x_star))
+            out.append(X)
+        return out
+
+    x_star = np.arange(N_DIM) / N_DIM
+    ref = EpisodicSearch(
+        np.zeros(N_DIM), np.eye(N_DIM), 12, rule, reuse=3, rng=np.random.default_rng(42)
+    )
+    ref_batches = drive(ref, x_star, 12)
+
+    run = EpisodicSearch(
+        np.zeros(N_DIM), np.eye(N_DIM), 12, rule, reuse=3, rng=np.random.default_rng(42)
+    )
+    first = drive(run, x_star, 6)
+    # Interrupt between ask and tell; round-trip the state through JSON (plain data only).
+    pending = run.ask()
+    state = run.get_state()
+    text = json.dumps(
+        {k: (v.tolist() if isinstance(v, np.ndarray) else v) for k, v in state.items()}
+    )
+    del run
+    resumed = EpisodicSearch.from_state(json.loads(text))
+    np.testing.assert_array_equal(resumed.ask(), pending)  # same pending batch
+    resumed.tell(_toy_rewards(pending, x_star))
+    rest = drive(resumed, x_star, 5)
+    for a, b in zip([*first, pending, *rest], ref_batches, strict=True):
+        np.testing.assert_array_equal(a, b)
+    np.testing.assert_array_equal(resumed.mu, ref.mu)
+    np.testing.assert_array_equal(resumed.Sigma, ref.Sigma)
+    assert resumed.eta == ref.eta
+    assert resumed.n_updates == ref.n_updates == 12
+
+
+def test_state_holds_plain_arrays_and_numbers():
+    search = EpisodicSearch(np.zeros(2), np.eye(2), 4, rng=np.random.default_rng(0))
+    state = search.get_state()
+    for key, value in state.items():
+        if key == "rng_state":
+            json.dumps(value)  # str / int only
+        else:
+            assert isinstance(value, np.ndarray | int | float | str), (key, type(value))
+            if isinstance(value, np.ndarray):
+                assert value.dtype != object
+    assert state["pending"].shape == (0, 2)
+    assert state["buffer_samples"].shape == (0, 4, 2)
+    # A fresh state resumes too.
+    again = EpisodicSearch.from_state(state)
+    np.testing.assert_array_equal(again.ask(), search.ask())
+
+
+def test_bad_inputs_raise_value_error_naming_the_argument():
+    rng = np.random.default_rng(0)
+    search = EpisodicSearch(np.zeros(3), np.eye(3), 5, rng=rng)
+    with pytest.raises(ValueError, match="before ask"):
+        search.tell(np.zeros(5))
+    search.ask()
+    with pytest.raises(ValueError, match=r"R: expected shape"):
+        search.tell(np.zeros(4))
+    with pytest.raises(ValueError, match="R: expected finite"):
+        search.tell([0.0, 1.0, np.nan, 0.0, 0.0])
+    search.tell(np.zeros(5))  # all-equal rewards are fine
+    assert np.all(np.isfinite(search.mu))
+    with pytest.raises(ValueError, match="rule"):
+        EpisodicSearch(np.zeros(3), np.eye(3), 5, "cma", rng=rng)
+    with pytest.raises(ValueError, match="rng"):
+        EpisodicSearch(np.zeros(3), np.eye(3), 5)
+    with pytest.raises(ValueError, match="Sigma0"):
+        EpisodicSearch(np.zeros(3), np.eye(2), 5, rng=rng)
+    with pytest.raises(ValueError, match="Sigma0"):
+        EpisodicSearch(np.zeros(2), np.array([[1.0, 2.0], [2.0, 1.0]]), 5, rng=rng)
+    with pytest.raises(ValueError, match="n_samples"):
+        EpisodicSearch(np.zeros(3), np.eye(3), 1, rng=rng)
+    with pytest.raises(ValueError, match="reuse"):
+        EpisodicSearch(np.zeros(3), np.eye(3), 5, reuse=-1, rng=rng)
+    with pytest.raises(ValueError, match="epsilon"):
+        EpisodicSearch(np.zeros(3), np.eye(3), 5, epsilon=0.0, rng=rng)
+    with pytest.raises(ValueError, match="mu0"):
+        EpisodicSearch(np.full(3, np.nan), np.eye(3), 5, rng=rng)
+    with pytest.raises(ValueError, match="missing keys"):
+        EpisodicSearch.from_state({"mu": np.zeros(3)})
