@@ -1,0 +1,122 @@
+"""Fast vs literal dense reprojection of the weight distribution (Eqs. 10-17, 26), side by side.
+
+Setting of DESIGN.md section 6: d = 14, Nf = 20, Nt = 1000, Ns = 3, r_hat = r = 14, plus a second
+case r = 13 (an IDR drop). The coordination matrices come from two consecutive MCMU updates of a
+synthetic correlated excitation matrix; the basis is a DMP basis of Eq. 2 (normalised Gaussians in
+the phase x times x). The dense reference stacks the (Nt d) x (r Nf) matrix O Psi^T block row by
+block row (I_Nt kron Omega itself would take 1.6 GB) and uses numpy.linalg.pinv.
+
+Run: ``.venv/bin/python benchmarks/bench_reprojection.py [--repeats N] [--json OUT.json]``
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import time
+
+import numpy as np
+
+from drdmp_core._mcmu import mcmu_step, segment_activations
+from drdmp_core._reprojection import reproject, reproject_dense, reprojection_basis
+
+
+def dmp_basis(Nt: int, Nf: int, alpha_x: float = 4.0) -> np.ndarray:
+    """g of Eq. 2, shape (Nt, Nf): centres equally spaced in time, widths from their spacing."""
+    t = np.linspace(0.0, 1.0, Nt)
+    x = np.exp(-alpha_x * t)
+    c = np.exp(-alpha_x * np.linspace(0.0, 1.0, Nf))
+    h = Nf**1.5 / c / alpha_x
+    psi = np.exp(-h * (x[:, None] - c[None, :]) ** 2)
+    return psi / psi.sum(axis=1, keepdims=True) * x[:, None]
+
+
+def _excitation(rng, d, Nt, latent=5):
+    t = np.linspace(0.0, 1.0, Nt)
+    waves = np.stack([np.sin((i + 1) * np.pi * t + rng.uniform(0, np.pi)) for i in range(latent)])
+    mix = rng.normal(size=(d, latent)) * np.linspace(1.0, 0.2, latent)
+    drift = np.outer(rng.normal(size=d), t**2)
+    return mix @ waves + drift + 0.05 * rng.normal(size=(d, Nt))
+
+
+def _median_time(fn, repeats):
+    times = []
+    out = None
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        out = fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times)), out
+
+
+def run_case(rng, r, *, d=14, Nf=20, Nt=1000, Ns=3, repeats=30, dense_repeats=3):
+    g = dmp_basis(Nt, Nf)
+    phi = segment_activations(Nt, Ns)
+    F0 = _excitation(rng, d, Nt)
+    Omegas_hat, _, F_prev, _ = mcmu_step(F0, None, phi, d)
+    F1 = F0 + 0.3 * _excitation(rng, d, Nt)
+    Omegas, _, _, _ = mcmu_step(F1, F_prev, phi, d)
+    Omegas = Omegas[:, :, :r]
+    n_hat = d * Nf
+    mu_hat = rng.normal(size=n_hat)
+    L = rng.normal(size=(n_hat, 24))
+    Sigma_hat = L @ L.T / 24 + 1e-2 * np.eye(n_hat)
+
+    basis = reprojection_basis(g, phi)
+    t_basis, _ = _median_time(lambda: reprojection_basis(g, phi), repeats)
+    t_fast, fast = _median_time(
+        lambda: reproject(mu_hat, Sigma_hat, Omegas_hat, Omegas, None, basis=basis), repeats
+    )
+    t_fast_nb, _ = _median_time(
+        lambda: reproject(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi), repeats
+    )
+    t_dense, dense = _median_time(
+        lambda: reproject_dense(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi, build="blocks"),
+        dense_repeats,
+    )
+    dmu = float(np.abs(fast[0] - dense[0]).max())
+    dS = float(np.abs(fast[1] - dense[1]).max())
+    return {
+        "d": d, "Nf": Nf, "Nt": Nt, "Ns": Ns, "r_hat": d, "r": r,
+        "fast_ms": 1e3 * t_fast, "fast_incl_basis_ms": 1e3 * t_fast_nb,
+        "basis_precompute_ms": 1e3 * t_basis, "dense_ms": 1e3 * t_dense,
+        "speedup": t_dense / t_fast, "speedup_incl_basis": t_dense / t_fast_nb,
+        "max_abs_diff_mu": dmu, "max_abs_diff_Sigma": dS,
+        "max_abs_mu": float(np.abs(dense[0]).max()), "max_abs_Sigma": float(np.abs(dense[1]).max()),
+    }  # fmt: skip
+
+
+def main(argv=None) -> int:
+    parser = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    parser.add_argument("--repeats", type=int, default=30, help="timed repeats of the fast path")
+    parser.add_argument("--dense-repeats", type=int, default=3, help="repeats of the dense path")
+    parser.add_argument("--seed", type=int, default=0)
+    parser.add_argument("--json", default=None, help="also write the results to this JSON file")
+    args = parser.parse_args(argv)
+    rng = np.random.default_rng(args.seed)
+    rows = [
+        run_case(rng, r, repeats=args.repeats, dense_repeats=args.dense_repeats) for r in (14, 13)
+    ]
+    print(
+        f"{'case':>18} {'fast ms':>8} {'+basis':>8} {'dense ms':>9} {'ratio':>7} "
+        f"{'max|dmu|':>9} {'max|dSig|':>9}"
+    )
+    for row in rows:
+        case = f"r_hat={row['r_hat']} r={row['r']}"
+        print(
+            f"{case:>18} {row['fast_ms']:8.2f} {row['fast_incl_basis_ms']:8.2f} "
+            f"{row['dense_ms']:9.1f} {row['speedup']:7.0f} {row['max_abs_diff_mu']:9.2e} "
+            f"{row['max_abs_diff_Sigma']:9.2e}"
+        )
+    print(
+        "fast: precomputed reprojection_basis(g, phi); +basis: including it "
+        f"({rows[0]['basis_precompute_ms']:.2f} ms); ratio = dense / fast (medians)"
+    )
+    if args.json:
+        with open(args.json, "w", encoding="utf-8") as fh:
+            json.dump(rows, fh, indent=2)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
