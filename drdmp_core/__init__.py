@@ -1,10 +1,89 @@
 """drdmp_core: dimensionality-reduced Dynamic Movement Primitives, ROS-free.
 
 Implements Colomé & Torras, "Dimensionality Reduction for Dynamic Movement Primitives and
-Application to Bimanual Manipulation of Clothes", IEEE T-RO 2018: DMPs (Eqs. 1-2), coordination
-matrices (Eqs. 5-26), episodic REPS (Eqs. 3-4) and the paper's three experiments.
+Application to Bimanual Manipulation of Clothes", IEEE T-RO 2018:
+
+- :class:`DMP` (Eqs. 1-2), in ``_dmp.py``;
+- episodic REPS (Eqs. 3-4) in ``_reps.py`` and PI-BB in ``_pibb.py``;
+- coordination matrices: PCA (Eqs. 7-8) in ``_pca.py``, CMU and IDR (Eq. 9, Algorithm 1) in
+  ``_cmu.py``, MCMU (Eqs. 21-26, Algorithm 2) in ``_mcmu.py``, the KL reprojection (Eqs. 12-17)
+  in ``_reprojection.py``, EM DR-DMP in ``_em.py``, pDR-DMP (Eqs. 18-20) in ``_pdr.py``;
+- the ask/tell :class:`Learner` combining them (``_learner.py``) and the method names of
+  Table II (``_methods.py``);
+- the experiments in :mod:`drdmp_core.tasks`, the WAM model in :mod:`drdmp_core.sim`.
 """
 
+from drdmp_core._cmu import cmu_step, filter_excitation, weighted_excitation
+from drdmp_core._dmp import DMP, Trajectory, resample_demo
+from drdmp_core._em import em_init, em_log_likelihood, em_update
+from drdmp_core._learner import Batch, Learner
+from drdmp_core._mcmu import (
+    interpolate_coordination,
+    mcmu_step,
+    reorder_bases,
+    segment_activations,
+    segment_excitations,
+)
+from drdmp_core._methods import METHODS, MethodConfig
+from drdmp_core._pca import pca_coordination
+from drdmp_core._pdr import pdr_pca, pdr_reproject, pdr_update
+from drdmp_core._pibb import pibb_weights, rank_weights
+from drdmp_core._reprojection import (
+    projection_matrix,
+    projection_matrix_dense,
+    reproject,
+    reproject_dense,
+)
+from drdmp_core._reps import (
+    regularize_covariance,
+    reps_dual,
+    reps_weights,
+    sample_gaussian,
+    solve_reps_eta,
+    timestep_weights,
+    weighted_ml,
+    weights_kl,
+)
+from drdmp_core._search import EpisodicSearch
 from drdmp_core._version import __version__
 
-__all__ = ["__version__"]
+__all__ = [
+    "DMP",
+    "METHODS",
+    "Batch",
+    "EpisodicSearch",
+    "Learner",
+    "MethodConfig",
+    "Trajectory",
+    "__version__",
+    "cmu_step",
+    "em_init",
+    "em_log_likelihood",
+    "em_update",
+    "filter_excitation",
+    "interpolate_coordination",
+    "mcmu_step",
+    "pca_coordination",
+    "pdr_pca",
+    "pdr_reproject",
+    "pdr_update",
+    "pibb_weights",
+    "projection_matrix",
+    "projection_matrix_dense",
+    "rank_weights",
+    "regularize_covariance",
+    "reorder_bases",
+    "reproject",
+    "reproject_dense",
+    "reps_dual",
+    "reps_weights",
+    "resample_demo",
+    "sample_gaussian",
+    "segment_activations",
+    "segment_excitations",
+    "solve_reps_eta",
+    "timestep_weights",
+    "weighted_excitation",
+    "weighted_ml",
+    "weights_kl",
+]

@@ -10,6 +10,7 @@ from __future__ import annotations
 import argparse
 import sys
 from importlib.metadata import entry_points
+from pathlib import Path
 
 from drdmp_core._version import __version__
 
@@ -24,7 +25,78 @@ def _cmd_demo(args: argparse.Namespace) -> int:
     return run_demo(args)
 
 
+def _cmd_bench(args: argparse.Namespace) -> int:
+    from drdmp_core._bench import run_benchmark, write_json
+
+    result = run_benchmark(
+        args.task, args.method, r=args.r, ns=args.ns, mf=args.mf, runs=args.runs,
+        updates=args.updates, rollouts=args.rollouts, reuse=args.reuse, seed=args.seed,
+        jobs=args.jobs, progress=not args.quiet)
+    write_json(result, args.out)
+    last = result["curve"][-1]
+    print(f"{result['label']} on {args.task}: {result['runs']} runs x {result['updates']} updates "
+          f"in {result['wall_s']:.1f} s; final mean return {last['reward_mean']:.4g} "
+          f"± {last['reward_ci95']:.2g}, r = {last['latent_dim_mean']:.1f} -> {args.out}")
+    return 0
+
+
+def _cmd_report(args: argparse.Namespace) -> int:
+    from drdmp_core._report import load_result, markdown_table, plot_curves
+
+    results = [load_result(p) for p in args.files]
+    table = markdown_table(results)
+    if args.table:
+        Path(args.table).parent.mkdir(parents=True, exist_ok=True)
+        Path(args.table).write_text(table)
+    else:
+        print(table, end="")
+    if args.plot:
+        plot_curves(results, args.plot)
+    return 0
+
+
+def _positive_int(text: str) -> int:
+    value = int(text)
+    if value < 1:
+        raise argparse.ArgumentTypeError(f"expected an integer >= 1, got {text}")
+    return value
+
+
 def _register_core(sub: argparse._SubParsersAction) -> None:
+    from drdmp_core._methods import METHODS
+
+    b = sub.add_parser(
+        "bench", help="run a benchmark task with one method and write the JSON results",
+        description="Seeded learning runs of one DR-DMP variant on one of the paper's tasks, "
+                    "in parallel over processes. Defaults of --runs/--updates/--rollouts/--reuse "
+                    "are the paper's settings for the task.")
+    b.add_argument("task", choices=["planar"], help="the task (paper Section IV)")
+    b.add_argument("--method", required=True, choices=METHODS,
+                   help="dmp: standard DMP; fixed: DR-DMP0; cmu: DR-DMP_CMU/MCMU; idr: IDR-DMP; "
+                        "em: EM DR-DMP; pdr: pDR-DMP")
+    b.add_argument("--r", type=_positive_int, default=None, help="latent dimension r")
+    b.add_argument("--ns", type=_positive_int, default=1,
+                   help="number of coordination matrices N_s (> 1: MCMU variants)")
+    b.add_argument("--mf", type=_positive_int, default=None, help="M_f of pDR-DMP")
+    b.add_argument("--runs", type=_positive_int, default=None, help="independent runs")
+    b.add_argument("--updates", type=int, default=None, help="policy updates per run")
+    b.add_argument("--rollouts", type=_positive_int, default=None, help="rollouts per update K")
+    b.add_argument("--reuse", type=int, default=None, help="previous epochs reused per update")
+    b.add_argument("--seed", type=int, default=0, help="seed of the sweep (default 0)")
+    b.add_argument("--jobs", type=_positive_int, default=1, help="worker processes (default 1)")
+    b.add_argument("--out", required=True, help="output JSON file")
+    b.add_argument("--quiet", action="store_true", help="no progress bar")
+    b.set_defaults(func=_cmd_bench)
+
+    r = sub.add_parser(
+        "report", help="markdown table and learning-curve plot from benchmark JSON files",
+        description="Table of -log10(-R) at updates 1, 10, 25, 50, 100, 200 (mean ± 95 %% CI "
+                    "over runs) and learning curves with 95 %% bands.")
+    r.add_argument("files", nargs="+", help="benchmark JSON files")
+    r.add_argument("--table", help="write the markdown table here (default: print it)")
+    r.add_argument("--plot", help="write the learning-curve PNG here")
+    r.set_defaults(func=_cmd_report)
+
     p = sub.add_parser(
         "demo",
         help="the main job: a short simulated learning run (what `make demo` runs)",

@@ -73,17 +73,20 @@ def test_data_matrix_zero_basis_row_gives_zero_column():
     np.testing.assert_allclose(D[:, 4], np.linalg.pinv(np.kron(np.eye(2), g[4][None])) @ [1, 1])
 
 
+@pytest.mark.parametrize("weighted", [False, True])
 @pytest.mark.parametrize("Mf", [1, 4, 9])
-def test_pca_is_best_rank_Mf_subspace_of_uncentred_data(Mf):
+def test_pca_is_best_rank_Mf_subspace_of_uncentred_data(Mf, weighted):
     rng = np.random.default_rng(Mf)
     d, Nf, Nt = 3, 4, 30
     g = basis(Nt, Nf)
     F = rng.standard_normal((d, Nt)) + 2.0  # nonzero mean: the mean direction must be kept
-    Omega, sigma = pdr_pca(F, g, Mf)
+    Omega, sigma = pdr_pca(F, g, Mf, weighted=weighted)
     assert Omega.shape == (d * Nf, Mf)
     np.testing.assert_allclose(Omega.T @ Omega, np.eye(Mf), atol=1e-12)
+    # literal Eq. 20 columns, optionally weighted by ||g_t|| (weighted PCA)
     D = np.column_stack(
-        [np.linalg.pinv(np.kron(np.eye(d), g[t][None, :])) @ F[:, t] for t in range(Nt)]
+        [np.linalg.pinv(np.kron(np.eye(d), g[t][None, :])) @ F[:, t]
+         * (np.linalg.norm(g[t]) if weighted else 1.0) for t in range(Nt)]
     )
     s_ref = np.linalg.svd(D, compute_uv=False)
     np.testing.assert_allclose(sigma, s_ref, rtol=1e-10)
@@ -204,6 +207,7 @@ def test_update_follows_algorithm_1():
     K, Nt, d = f.shape
     alpha = 0.3
     out = pdr_update(f, P, F_prev, Omega_hat, mu_hat, Sigma_hat, g, 7, alpha)
+    out_f = pdr_update(f, P, F_prev, Omega_hat, mu_hat, Sigma_hat, g, 7, alpha, rule="fspace")
     F_new = np.zeros((d, Nt))
     for k in range(K):
         for t in range(Nt):
@@ -216,6 +220,11 @@ def test_update_follows_algorithm_1():
     mu_d, S_d = pdr_reproject_dense(mu_hat, Sigma_hat, Omega_hat, Omega, g)
     np.testing.assert_allclose(out.mu_w, mu_d, atol=1e-9)
     np.testing.assert_allclose(out.Sigma_w, S_d, atol=1e-9)
+    # f-space rule: least-squares projection of the old excitation distribution (dense reference)
+    Psi = np.vstack([np.kron(np.eye(d), g[t][None, :]) for t in range(Nt)])
+    N = np.linalg.pinv(Psi @ Omega) @ (Psi @ Omega_hat)
+    np.testing.assert_allclose(out_f.mu_w, N @ mu_hat, rtol=1e-8, atol=1e-9)
+    np.testing.assert_allclose(out_f.Sigma_w, N @ Sigma_hat @ N.T, rtol=1e-8, atol=1e-9)
     # no previous F_co: no filtering
     out1 = pdr_update(f, P, None, Omega_hat, mu_hat, Sigma_hat, g, 7, alpha)
     np.testing.assert_allclose(out1.F_co, F_new, atol=1e-12)

@@ -1,0 +1,195 @@
+"""Benchmark runner behind ``drdmp bench``: many seeded runs of one method on one task.
+
+The JSON it writes follows the results contract of DESIGN.md section 5: ``curve[u]`` describes the
+policy after ``u`` updates (``u = 0`` is the initial policy) by the mean over runs of the mean
+return of the K rollouts sampled from it, its 95 % confidence half-width over runs (Student t),
+the mean latent dimension, and the rollouts used for the updates so far (``u * K``).
+"""
+
+from __future__ import annotations
+
+import contextlib
+import json
+import multiprocessing
+import os
+import time
+from concurrent.futures import ProcessPoolExecutor, as_completed
+from dataclasses import dataclass
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from drdmp_core._learner import Learner
+from drdmp_core._methods import MethodConfig
+from drdmp_core._validation import check_int
+
+
+@dataclass(frozen=True)
+class TaskDefaults:
+    """The paper's settings for a task (the CLI's defaults)."""
+
+    runs: int
+    updates: int
+    rollouts: int
+    reuse: int
+    n_basis: int
+    noise_std: float
+    n_demos: int
+
+
+DEFAULTS = {
+    "planar": TaskDefaults(runs=20, updates=200, rollouts=20, reuse=4, n_basis=20,
+                           noise_std=0.1, n_demos=20),
+}
+
+
+def make_task(name: str):
+    """The task object for ``name``."""
+    if name == "planar":
+        from drdmp_core.tasks import PlanarViaPointTask
+
+        return PlanarViaPointTask()
+    raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {name!r}")
+
+
+def run_seed(seed: int, run: int) -> int:
+    """Deterministic, well-separated seed of run ``run`` of a sweep seeded with ``seed``."""
+    return int(np.random.SeedSequence([seed, run]).generate_state(1)[0])
+
+
+def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: int, seed: int,
+             n_basis: int, noise_std: float, n_demos: int) -> dict:
+    """One learning run; returns its per-update mean returns and latent dimensions.
+
+    Returns
+    -------
+    result : dict
+        ``reward`` (U+1,) mean return of the rollouts of the policy after u updates,
+        ``latent_dim`` (U+1,), ``seed``, ``wall_s``, ``final_mean_reward`` (return of the final
+        mean policy without exploration).
+    """
+    t0 = time.perf_counter()
+    task = make_task(task_name)
+    rng = np.random.default_rng(seed)
+    demos = task.demonstrations(n_demos, rng)
+    learner = Learner.from_demonstrations(
+        demos, rollouts=rollouts, reuse=reuse, seed=seed + 1, n_basis=n_basis,
+        duration=task.duration, noise_std=noise_std, **config)
+    rewards, dims = [], []
+    for u in range(updates + 1):
+        batch = learner.ask()
+        r = task.rewards(batch.y, batch.ydd)
+        rewards.append(float(r.sum(axis=1).mean()))
+        dims.append(learner.latent_dim)
+        if u < updates:
+            learner.tell(r)
+    mean = learner.mean_trajectory()
+    final = float(task.rewards(mean.y, mean.ydd).sum())
+    return {"reward": rewards, "latent_dim": dims, "seed": seed,
+            "final_mean_reward": final, "wall_s": time.perf_counter() - t0}
+
+
+def ci95(x: np.ndarray, axis: int = 0) -> np.ndarray:
+    """95 % confidence half-width of the mean along ``axis`` (Student t; 0 for one run)."""
+    x = np.asarray(x, dtype=float)
+    n = x.shape[axis]
+    if n < 2:
+        return np.zeros(np.delete(x.shape, axis))
+    return stats.t.ppf(0.975, n - 1) * x.std(axis=axis, ddof=1) / np.sqrt(n)
+
+
+def run_benchmark(task: str, method: str, *, r=None, ns: int = 1, mf=None, runs=None,
+                  updates=None, rollouts=None, reuse=None, seed: int = 0, jobs: int = 1,
+                  progress: bool = True, extra: dict | None = None) -> dict:
+    """Run ``runs`` seeded learning runs in parallel and aggregate them (the JSON contract)."""
+    if task not in DEFAULTS:
+        raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {task!r}")
+    dflt = DEFAULTS[task]
+    runs = check_int("runs", dflt.runs if runs is None else runs, minimum=1)
+    updates = check_int("updates", dflt.updates if updates is None else updates, minimum=0)
+    rollouts = check_int("rollouts", dflt.rollouts if rollouts is None else rollouts, minimum=2)
+    reuse = check_int("reuse", dflt.reuse if reuse is None else reuse, minimum=0)
+    jobs = check_int("jobs", jobs, minimum=1)
+    cfg = MethodConfig(method=method, r=r, ns=ns, mf=mf, **(extra or {}))
+    config = {k: v for k, v in cfg.to_dict().items() if k in ("method", "r", "ns", "mf")}
+    config.update(extra or {})
+    t0 = time.perf_counter()
+    seeds = [run_seed(seed, i) for i in range(runs)]
+    args = [(task, config, updates, rollouts, reuse, s, dflt.n_basis, dflt.noise_std,
+             dflt.n_demos) for s in seeds]
+    results: list[dict | None] = [None] * runs
+    bar = _progress(runs, f"{task} {cfg.label}", progress)
+    if jobs == 1:
+        for i, a in enumerate(args):
+            results[i] = run_once(*a)
+            bar.update(1)
+    else:
+        ctx = multiprocessing.get_context("spawn")
+        with _single_threaded_children(), ProcessPoolExecutor(
+                max_workers=min(jobs, runs), mp_context=ctx) as ex:
+            futures = {ex.submit(run_once, *a): i for i, a in enumerate(args)}
+            for fut in as_completed(futures):
+                results[futures[fut]] = fut.result()
+                bar.update(1)
+    bar.close()
+    R = np.array([res["reward"] for res in results])  # (runs, U+1)
+    L = np.array([res["latent_dim"] for res in results], dtype=float)
+    half = ci95(R)
+    curve = [{"update": u, "reward_mean": float(R[:, u].mean()), "reward_ci95": float(half[u]),
+              "latent_dim_mean": float(L[:, u].mean()), "rollouts_used": u * rollouts}
+             for u in range(updates + 1)]
+    return {
+        "task": task, "method": method, "label": cfg.label, "r": cfg.r, "ns": cfg.ns,
+        "mf": cfg.mf, "runs": runs, "updates": updates, "rollouts": rollouts, "reuse": reuse,
+        "seed": seed, "curve": curve,
+        "final_reward_per_run": [float(x) for x in R[:, -1]],
+        "reward_per_run": R.tolist(), "latent_dim_per_run": L.tolist(),
+        "final_mean_policy_reward_per_run": [res["final_mean_reward"] for res in results],
+        "run_seeds": seeds, "wall_s": time.perf_counter() - t0, "jobs": jobs,
+        "settings": {**cfg.to_dict(), "n_basis": dflt.n_basis, "noise_std": dflt.noise_std,
+                     "n_demos": dflt.n_demos},
+    }
+
+
+def write_json(result: dict, path) -> Path:
+    """Write ``result`` atomically to ``path``."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    tmp = path.with_name(path.name + ".tmp")
+    tmp.write_text(json.dumps(result, indent=1))
+    tmp.replace(path)
+    return path
+
+
+@contextlib.contextmanager
+def _single_threaded_children():
+    """One BLAS thread per worker process: the parallelism is over processes (spawned workers
+    read these variables when they import numpy)."""
+    keys = ("OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS", "MKL_NUM_THREADS")
+    saved = {k: os.environ.get(k) for k in keys}
+    os.environ.update(dict.fromkeys(keys, "1"))
+    try:
+        yield
+    finally:
+        for k, v in saved.items():
+            if v is None:
+                os.environ.pop(k, None)
+            else:
+                os.environ[k] = v
+
+
+class _NoBar:
+    def update(self, n: int) -> None:
+        pass
+
+    def close(self) -> None:
+        pass
+
+
+def _progress(total: int, desc: str, enabled: bool):
+    if not enabled:
+        return _NoBar()
+    from tqdm import tqdm
+
+    return tqdm(total=total, desc=desc, unit="run", dynamic_ncols=True)

@@ -1,0 +1,217 @@
+"""The ask/tell learner: every method of Table II end to end, persistence, and bad input."""
+
+from __future__ import annotations
+
+import itertools
+
+import numpy as np
+import pytest
+
+from drdmp_core import DMP, Learner
+from drdmp_core.tasks import PlanarViaPointTask
+
+D, NT, NF = 6, 60, 8
+
+# (method, ns, r, mf): every variant of Tables II and III
+VARIANTS = [
+    ("dmp", 1, None, None),
+    ("fixed", 1, 3, None),
+    ("fixed", 3, 3, None),
+    ("cmu", 1, 3, None),
+    ("cmu", 2, 3, None),
+    ("idr", 1, None, None),
+    ("idr", 3, None, None),
+    ("em", 1, 3, None),
+    ("pdr", 1, None, 12),
+]
+
+
+def _demos(n=8, seed=0, d=D, nt=NT):
+    """Smooth, coupled demonstrations: 2 latent motions mixed into d joints, plus variation."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0, 1, nt)
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    base = np.stack([s, np.sin(np.pi * t) * s], axis=1)  # (Nt, 2)
+    mix = rng.normal(size=(2, d))
+    demos = []
+    for _ in range(n):
+        bump = rng.normal(0, 0.2, size=(1, d)) * np.exp(-((t - 0.5) ** 2) / 0.02)[:, None]
+        demos.append(base @ mix + bump)
+    return np.array(demos)
+
+
+def _target_reward(target):
+    def reward(batch):
+        return -((batch.y - target) ** 2).sum(axis=(1, 2)) / batch.y.shape[1]
+
+    return reward
+
+
+def _make(method, ns, r, mf, seed=0, **kw):
+    kw.setdefault("rollouts", 10)
+    kw.setdefault("reuse", 1)
+    return Learner.from_demonstrations(_demos(), method=method, ns=ns, r=r, mf=mf, seed=seed,
+                                       n_basis=NF, **kw)
+
+
+@pytest.mark.parametrize(("method", "ns", "r", "mf"), VARIANTS)
+def test_every_variant_learns_and_keeps_its_shapes(method, ns, r, mf):
+    learner = _make(method, ns, r, mf, noise_std=0.05)
+    target = _demos(1, seed=7)[0] + 0.3
+    reward = _target_reward(target)
+    first = reward(learner.mean_trajectory())[0]
+    dims = []
+    for _ in range(12):
+        batch = learner.ask()
+        assert batch.y.shape == (10, NT, D)
+        assert batch.f.shape == batch.yd.shape == batch.ydd.shape == (10, NT, D)
+        learner.tell(reward(batch))
+        dims.append(learner.latent_dim)
+        assert len(learner.omega) == ns
+        expected_rows = D * NF if method == "pdr" else D
+        assert all(o.shape == (expected_rows, learner.latent_dim) for o in learner.omega)
+        assert np.all(np.isfinite(learner.mu_w)) and np.all(np.isfinite(learner.Sigma_w))
+    last = reward(learner.mean_trajectory())[0]
+    assert last > first, f"{method}: mean-policy reward went from {first} to {last}"
+    assert all(a >= b for a, b in itertools.pairwise(dims)), dims  # r never grows
+
+
+def test_standard_dmp_policy_mean_is_the_fitted_demo_mean():
+    demos = _demos()
+    learner = Learner.from_demonstrations(demos, method="dmp", rollouts=5, n_basis=NF, seed=0)
+    dmp = DMP(n_dims=D, n_basis=NF, n_steps=NT, duration=1.0)
+    W = dmp.fit(demos).mean(axis=0)
+    ref = dmp.rollout(W[None], demos[:, 0].mean(0), demos[:, -1].mean(0))
+    np.testing.assert_allclose(learner.mean_trajectory().y, ref.y, atol=1e-9)
+    np.testing.assert_allclose(learner.omega[0], np.eye(D))
+
+
+def test_fixed_reduction_keeps_omega_and_cmu_changes_it():
+    fixed = _make("fixed", 1, 2, None)
+    cmu = _make("cmu", 1, 2, None)
+    omega_fixed, omega_cmu = fixed.omega[0], cmu.omega[0]
+    np.testing.assert_allclose(omega_fixed, omega_cmu)  # same PCA initialisation
+    reward = _target_reward(_demos(1, seed=3)[0] * 1.5)
+    for learner in (fixed, cmu):
+        for _ in range(3):
+            learner.tell(reward(learner.ask()))
+    np.testing.assert_array_equal(fixed.omega[0], omega_fixed)
+    assert np.abs(cmu.omega[0] - omega_cmu).max() > 1e-6
+    # PCA bases stay orthonormal after the CMU update
+    np.testing.assert_allclose(cmu.omega[0].T @ cmu.omega[0], np.eye(2), atol=1e-10)
+
+
+def test_idr_drops_dimensions_on_a_task_that_needs_few():
+    """Rewards depend on one joint only: IDR must shed latent DoF over the updates."""
+    learner = _make("idr", 1, None, None, eta=5.0, rollouts=12, noise_std=0.0)
+    assert learner.latent_dim == D
+    for _ in range(25):
+        batch = learner.ask()
+        learner.tell(-((batch.y[:, :, 0] - 1.0) ** 2).sum(axis=1))
+    assert learner.latent_dim < D
+
+
+@pytest.mark.parametrize(("method", "ns", "r", "mf"),
+                         [("idr", 3, None, None), ("em", 1, 3, None), ("pdr", 1, None, 12),
+                          ("cmu", 1, 2, None)])
+def test_save_and_resume_continue_bit_for_bit(tmp_path, method, ns, r, mf):
+    reward = _target_reward(_demos(1, seed=5)[0] + 0.2)
+
+    def run(learner, n):
+        out = []
+        for _ in range(n):
+            batch = learner.ask()
+            R = reward(batch)
+            learner.tell(np.repeat(R[:, None] / NT, NT, axis=1))  # per-timestep rewards
+            out.append(batch.y)
+        return out
+
+    a = _make(method, ns, r, mf, noise_std=0.05, reuse=2)
+    ys_a = run(a, 6)
+    b = _make(method, ns, r, mf, noise_std=0.05, reuse=2)
+    ys_b = run(b, 3)
+    b.save(tmp_path / "ckpt.npz")
+    c = Learner.load(tmp_path / "ckpt.npz")
+    ys_c = run(c, 3)
+    for ya, yb in zip(ys_a, ys_b + ys_c, strict=True):
+        np.testing.assert_array_equal(ya, yb)
+    np.testing.assert_array_equal(a.mu_w, c.mu_w)
+    np.testing.assert_array_equal(a.Sigma_w, c.Sigma_w)
+    np.testing.assert_array_equal(np.array(a.omega), np.array(c.omega))
+    assert a.history == c.history
+
+
+def test_pending_batch_survives_a_save(tmp_path):
+    learner = _make("cmu", 2, 3, None, noise_std=0.05)
+    batch = learner.ask()
+    learner.save(tmp_path / "mid.npz")
+    again = Learner.load(tmp_path / "mid.npz")
+    np.testing.assert_array_equal(again.ask().y, batch.y)
+    assert learner.ask() is batch  # asking twice before tell does not resample
+
+
+def test_planar_task_improves_in_expectation():
+    """Averaged over seeds, the return of the mean policy grows along the updates."""
+    task = PlanarViaPointTask(n_steps=50)
+    curves = []
+    for seed in range(4):
+        rng = np.random.default_rng(seed)
+        learner = Learner.from_demonstrations(task.demonstrations(10, rng), method="idr",
+                                              rollouts=10, reuse=2, n_basis=10, seed=seed)
+        curve = []
+        for _ in range(31):
+            mean = learner.mean_trajectory()
+            curve.append(task.rewards(mean.y, mean.ydd).sum())
+            batch = learner.ask()
+            learner.tell(task.rewards(batch.y, batch.ydd))
+        curves.append(curve)
+    m = np.mean(curves, axis=0)
+    checkpoints = m[[0, 10, 20, 30]]
+    assert np.all(np.diff(checkpoints) > 0), checkpoints
+
+
+@pytest.mark.parametrize(
+    ("kwargs", "match"),
+    [
+        ({"method": "cmu", "r": 9}, "r: expected r <= d"),
+        ({"method": "cmu", "r": None}, "r: method 'cmu' needs a latent dimension"),
+        ({"method": "warp"}, "method: expected one of"),
+        ({"method": "pdr", "mf": 10_000}, "mf: expected M_f <= d"),
+        ({"method": "idr", "n_basis": 0}, "n_basis"),
+        ({"method": "idr", "duration": -1.0}, "duration"),
+        ({"method": "idr", "rollouts": 1}, "rollouts: expected an integer >= 2"),
+        ({"method": "dmp", "ns": 2}, "ns: method 'dmp' uses one matrix"),
+    ],
+)
+def test_bad_configuration_raises_valueerror_naming_the_argument(kwargs, match):
+    with pytest.raises(ValueError, match=match):
+        Learner.from_demonstrations(_demos(), **{"n_basis": NF, **kwargs})
+
+
+def test_bad_demonstrations_and_rewards():
+    demos = _demos()
+    bad = demos.copy()
+    bad[2, 5, 1] = np.nan
+    with pytest.raises(ValueError, match="demos: expected finite values"):
+        Learner.from_demonstrations(bad, method="idr", n_basis=NF)
+    with pytest.raises(ValueError, match="Sigma_w: a single demonstration needs"):
+        Learner.from_demonstrations(demos[0], method="idr", n_basis=NF)
+    learner = _make("idr", 1, None, None)
+    with pytest.raises(ValueError, match="rewards: tell\\(\\) called without a pending batch"):
+        learner.tell(np.zeros(10))
+    learner.ask()
+    with pytest.raises(ValueError, match=r"rewards: expected shape \(K,\) = \(10,\)"):
+        learner.tell(np.zeros(9))
+    with pytest.raises(ValueError, match="rewards: expected finite values"):
+        learner.tell(np.full(10, np.inf))
+    learner.tell(np.zeros(10))  # a failed tell lost nothing: the batch is still pending
+
+
+def test_single_demonstration_with_given_covariance():
+    demo = _demos(1)[0]
+    Sigma = np.eye(D * NF) * 4.0
+    learner = Learner.from_demonstrations(demo, method="cmu", r=2, Sigma_w=Sigma, n_basis=NF,
+                                          rollouts=6)
+    batch = learner.ask()
+    assert batch.y.shape == (6, NT, D)
+    assert np.std(batch.y[:, NT // 2]) > 0  # the given covariance explores
