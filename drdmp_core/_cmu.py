@@ -1,0 +1,188 @@
+"""Reward-based Coordination Matrix Update, CMU (Section III-B/C, Eq. 9, Algorithm 1 lines 1-8).
+
+Line 9 of Algorithm 1 (re-expressing mu_w, Sigma_w for the new Omega, Eqs. 16-17) lives in
+:mod:`drdmp_core._reprojection`.
+
+Shapes: ``f`` holds the K rollouts' excitations as (K, Nt, d) (the layout of ``traj.f``), while the
+paper's excitation matrices F_co are (d, Nt): one row per DoF, one column per timestep.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from drdmp_core._pca import pca_basis
+from drdmp_core._validation import as_array, check_int, check_positive, check_probability
+
+__all__ = [
+    "DEFAULT_ALPHA",
+    "cmu_step",
+    "filter_excitation",
+    "idr_rank",
+    "initial_excitation_matrix",
+    "weighted_excitation",
+]
+
+#: Default filter of Algorithm 1, line 2: F_co <- alpha F_co^new + (1 - alpha) F_co. The paper does
+#: not give its value; 0.5 weighs the newest update like all earlier ones together (an exponential
+#: moving average whose memory halves at every update).
+DEFAULT_ALPHA = 0.5
+
+
+def weighted_excitation(f, P) -> np.ndarray:
+    """Reward-weighted excitation matrix F_co^new (Eq. 9).
+
+    F_co[j, t] = sum_k f[k, t, j] * P[k, t].
+
+    Parameters
+    ----------
+    f : array_like, shape (K, Nt, d)
+        Excitations f_t^{(j),k} actually applied in the K rollouts (including exploration noise).
+    P : array_like, shape (K, Nt) or (K,)
+        Rollout/timestep probabilities P_t^k, non-negative and normalised over k for every t (used
+        as given, not renormalised). A (K,) vector (episodic weights) is used for every timestep.
+
+    Returns
+    -------
+    F_co : ndarray, shape (d, Nt)
+        The paper's F_co^new.
+
+    Raises
+    ------
+    ValueError
+        On wrong shapes, NaN/inf or negative probabilities.
+    """
+    f = as_array("f", f, shape=(None, None, None), names=("K", "Nt", "d"))
+    K, Nt, _ = f.shape
+    P = as_array("P", P, ndim=(1, 2))
+    if P.ndim == 1:
+        P = as_array("P", P, shape=(K,), names=("K",))
+        P = np.broadcast_to(P[:, None], (K, Nt))
+    else:
+        P = as_array("P", P, shape=(K, Nt), names=("K", "Nt"))
+    if np.any(P < 0):
+        raise ValueError(f"P: expected non-negative probabilities, got minimum {P.min()!r}")
+    return np.einsum("ktd,kt->dt", f, P)
+
+
+def filter_excitation(F_new, F_prev, alpha=DEFAULT_ALPHA) -> np.ndarray:
+    """Low-pass filter of the excitation matrix (Algorithm 1, line 2).
+
+    Parameters
+    ----------
+    F_new : array_like, shape (d, Nt)
+        The new F_co^new of Eq. 9.
+    F_prev : array_like, shape (d, Nt) or None
+        The previous update's (or the initial) F_co; None returns ``F_new`` unchanged.
+    alpha : float
+        Weight of the new matrix, 0 < alpha <= 1 (1 forgets the past).
+
+    Returns
+    -------
+    F_co : ndarray, shape (d, Nt)
+        alpha F_new + (1 - alpha) F_prev.
+    """
+    F_new = as_array("F_new", F_new, shape=(None, None), names=("d", "Nt"))
+    alpha = check_probability("alpha", alpha, open_left=True)
+    if F_prev is None:
+        return F_new.copy()
+    F_prev = as_array("F_prev", F_prev, shape=F_new.shape, names=("d", "Nt"))
+    return alpha * F_new + (1.0 - alpha) * F_prev
+
+
+def initial_excitation_matrix(F_demos) -> np.ndarray:
+    """Excitation matrix for the PCA initialisation (Eq. 7) from demonstrated excitations.
+
+    Parameters
+    ----------
+    F_demos : array_like, shape (N, Nt, d) or (Nt, d)
+        Demonstrated excitations f_de of N (or one) demonstrations.
+
+    Returns
+    -------
+    F : ndarray, shape (d, Nt)
+        Mean over the demonstrations, transposed to the paper's (d, Nt) layout (the row means of
+        Eq. 7 are subtracted later, by :func:`pca_coordination`).
+    """
+    F_demos = as_array("F_demos", F_demos, ndim=(2, 3))
+    if F_demos.ndim == 2:
+        F_demos = F_demos[None]
+    if 0 in F_demos.shape:
+        raise ValueError(f"F_demos: expected a non-empty (N, Nt, d) array, got {F_demos.shape}")
+    return F_demos.mean(axis=0).T.copy()
+
+
+def idr_rank(sigma, r, eta) -> int:
+    """IDR rule (Algorithm 1, lines 5-7): r - 1 if sigma_1 / sigma_r > eta, else r; never below 1.
+
+    Parameters
+    ----------
+    sigma : array_like, shape (n,)
+        Singular values sigma_1 >= sigma_2 >= ... (n >= r).
+    r : int
+        Current latent dimension.
+    eta : float
+        Threshold (> 0; ``np.inf`` disables the reduction).
+
+    Returns
+    -------
+    r_new : int
+        The new latent dimension. sigma_r = 0 < sigma_1 counts as an infinite ratio (drop); an
+        all-zero spectrum (sigma_1 = 0) carries no information and keeps r.
+    """
+    sigma = as_array("sigma", sigma, shape=(None,), names=("n",))
+    r = check_int("r", r, minimum=1, maximum=sigma.size)
+    eta = _check_eta(eta)
+    if r == 1 or not np.isfinite(eta):
+        return r
+    s1, sr = float(sigma[0]), float(sigma[r - 1])
+    if s1 <= 0.0:
+        return r
+    drop = sr <= 0.0 or s1 / sr > eta
+    return r - 1 if drop else r
+
+
+def _check_eta(eta) -> float:
+    try:
+        v = float(eta)
+    except (TypeError, ValueError):
+        raise ValueError(f"eta: expected a positive number or inf, got {eta!r}") from None
+    if v == np.inf:
+        return v
+    return check_positive("eta", v)
+
+
+def cmu_step(F_new, F_prev, r, alpha=DEFAULT_ALPHA, eta=np.inf):
+    """One Coordination Matrix Update with the IDR rule (Algorithm 1, lines 1-8).
+
+    Parameters
+    ----------
+    F_new : array_like, shape (d, Nt)
+        F_co^new of Eq. 9 (line 1; see :func:`weighted_excitation`).
+    F_prev : array_like, shape (d, Nt) or None
+        The previous (or initial) F_co to filter with (line 2); None uses F_new alone.
+    r : int
+        Current latent dimension, 1 <= r <= d.
+    alpha : float
+        Filter weight of line 2, 0 < alpha <= 1 (default :data:`DEFAULT_ALPHA` = 0.5).
+    eta : float
+        DoF discarding threshold (lines 5-7); ``np.inf`` (default) keeps r, as DR-DMP_CMU(r).
+
+    Returns
+    -------
+    Omega : ndarray, shape (d, r_new)
+        New coordination matrix [u_1, ..., u_r_new] (line 8).
+    sigma : ndarray, shape (d,)
+        Singular values of the mean-free filtered F_co (lines 3-4).
+    F_co : ndarray, shape (d, Nt)
+        The filtered excitation matrix (before mean subtraction), to pass as ``F_prev`` next time.
+    r_new : int
+        r - 1 if sigma_1 / sigma_r > eta (and r > 1), else r.
+    """
+    F_co = filter_excitation(F_new, F_prev, alpha)
+    d = F_co.shape[0]
+    r = check_int("r", r, minimum=1, maximum=d)
+    eta = _check_eta(eta)
+    U, sigma = pca_basis(F_co)
+    r_new = idr_rank(sigma, r, eta)
+    return U[:, :r_new].copy(), sigma, F_co, r_new

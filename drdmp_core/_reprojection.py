@@ -1,0 +1,544 @@
+"""Re-expressing the weight distribution after a change of coordination matrices (Eqs. 10-17, 26).
+
+When the coordination matrices change from Omega_hat_s (latent dimension r_hat) to Omega_s
+(latent dimension r, r <= r_hat after an IDR drop), the weight distribution N(mu_hat, Sigma_hat)
+is carried over with the KL-optimal map of Section III-B:
+
+    M     = (O_hat Psi_hat^T)^+ (O Psi^T),                          (Eq. 15's M)
+    mu    = M^+ mu_hat,                                             (Eq. 16)
+    Sigma = M^+ [Sigma_hat + e e^T] (M^+)^T,  e = M mu - mu_hat,    (Eq. 17)
+
+where ``+`` is the Moore-Penrose pseudoinverse and O Psi^T is the (Nt d) x (r Nf) matrix whose
+block row t is Omega^t (I_r kron g_t^T) = Omega^t kron g_t^T (Eqs. 12-13; O is I_Nt kron Omega,
+or the block diagonal of the Omega^t of Eq. 23 when Ns > 1, Eq. 26). The paper writes this matrix
+as O Psi^T with Psi of Eq. 13; its transposes are loose, the stacked matrix [I_r kron g_t^T]_t of
+Eq. 13 is the one that multiplies omega here.
+
+Fast path
+---------
+The (Nt d)-row matrices are never formed. With G the (Nt, Nf) basis matrix g and its thin SVD
+G = Q S V^T (rank k, Q orthonormal), write g_t = R^T q_t with R = S V^T (k x Nf). Then
+O Psi^T = A_tilde (I_r kron R), where A_tilde has block rows Omega^t kron q_t^T, and
+
+    A_tilde^T A_tilde = sum_{s,s'} (Omega_hat_s^T Omega_hat_s') kron H_ss',
+    A_tilde^T B_tilde = sum_{s,s'} (Omega_hat_s^T Omega_s')     kron H_ss',
+    H_ss' = sum_t phi_s^t phi_s'^t q_t q_t^T                     (k x k),
+
+so M = (I_r_hat kron R^+) (A_tilde^T A_tilde)^-1 A_tilde^T B_tilde (I_r kron R). Working with the
+orthonormalised basis q_t instead of g_t matters: a DMP basis (Eq. 2) typically has
+cond(G) ~ 1e5-1e6, and the textbook normal equations with H_ss' built from g_t would square it.
+The Gram blocks H_ss' depend on g and phi only and can be precomputed once with
+:func:`reprojection_basis`.
+
+M^+ is obtained without forming M either. Write P = A_tilde^T B_tilde, Q = A_tilde^T A_tilde.
+For r = r_hat, M^-1 = (I kron R^-1) P^-1 Q (I kron R) and e = 0. For r < r_hat (IDR dropped a
+latent DoF, M tall), M is completed to a square matrix [M N] with N = (I kron R^T) Q N0, N0 an
+orthonormal basis of null(P^T); then N^T M = 0, so [M N]^-1 = [M^+; N^+], and inverting [M N]
+reduces to one LU solve [P, K]^-1 Q with K = Q (I kron S^2) Q N0 (derivation in ``_pinv_core``),
+which also gives e = -N N^+ mu_hat. That LU solve and the two products M^+ Sigma_hat M^+^T
+dominate the cost (a few (r_hat Nf)^3 flops; about 6.5 ms single-threaded for r_hat Nf = 280).
+
+Every factorisation is checked with a LAPACK condition estimate; when one is ill-conditioned
+(reciprocal condition below ``RCOND_SOLVE``, or r > r_hat, or rank(G) < Nf) the code forms M
+and uses an explicit pseudoinverse (SVD-based, cutoff ``PINV_RCOND``), so rank-deficient cases
+still give the minimum-norm answer. One caveat: if O_hat Psi_hat^T itself is rank-deficient (a
+latent direction that is never excited), the minimum-norm M is taken in the orthonormalised
+coordinates (I kron R) omega rather than in omega itself; both give the same excitations
+O_hat Psi_hat^T M omega, but M may differ from the literal Euclidean pseudoinverse of
+:func:`projection_matrix_dense`.
+
+Accuracy. With Ns > 1 and a DMP basis, M itself inherits cond(G): its entries and those of the
+reprojected mu_w, Sigma_w can become large along weight directions that barely change f (the
+late basis functions, scaled by a small phase x). Both paths agree to ~1e-9 relative there, which
+is the rounding level of the dense reference itself; the excitation-space quantities agree to
+~1e-11 (see benchmarks/bench_reprojection.py).
+
+Reference path
+--------------
+:func:`projection_matrix_dense` and :func:`reproject_dense` implement Eqs. 12-17 literally with
+Kronecker products and ``numpy.linalg.pinv``; they are the reference the tests compare against.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import scipy.linalg as sla
+from scipy.linalg import lapack
+
+from drdmp_core._mcmu import _check_omegas, _check_phi, interpolate_coordination
+from drdmp_core._validation import as_array
+
+__all__ = [
+    "PINV_RCOND",
+    "RCOND_BASIS",
+    "RCOND_SOLVE",
+    "ReprojectionBasis",
+    "projection_matrix",
+    "projection_matrix_dense",
+    "reproject",
+    "reproject_dense",
+    "reproject_samples",
+    "reprojection_basis",
+]
+
+#: Relative singular-value cutoff for the numerical rank k of the basis matrix G.
+RCOND_BASIS = 1e-12
+#: Smallest accepted LAPACK reciprocal condition estimate of a factorised system before falling
+#: back to an SVD-based pseudoinverse.
+RCOND_SOLVE = 1e-10
+#: Relative singular-value cutoff of every SVD-based pseudoinverse of M (the fast path's fallback
+#: and the dense reference). numpy's default (~ n eps) would invert the rounding noise of a
+#: numerically computed M, whose entries carry errors ~ eps cond(O_hat Psi_hat^T).
+PINV_RCOND = 1e-10
+#: Largest number of entries of O = I_Nt kron Omega built by the literal dense reference.
+_MAX_KRON_ENTRIES = 20_000_000
+
+
+@dataclass(frozen=True)
+class ReprojectionBasis:
+    """Factors of the DMP basis g and the segment activations phi used by the fast path.
+
+    Attributes
+    ----------
+    R : ndarray, shape (k, Nf)
+        S V^T of the thin SVD G = Q S V^T (g_t = R^T q_t).
+    R_pinv : ndarray, shape (Nf, k)
+        V S^-1, the pseudoinverse of R.
+    H : ndarray, shape (Ns, k, Ns, k)
+        H[s, :, s', :] = sum_t phi_s^t phi_s'^t q_t q_t^T.
+    """
+
+    R: np.ndarray
+    R_pinv: np.ndarray
+    H: np.ndarray
+
+    @property
+    def Nf(self) -> int:
+        """Number of basis functions per latent DoF."""
+        return int(self.R.shape[1])
+
+    @property
+    def k(self) -> int:
+        """Numerical rank of G (k = Nf unless the basis is degenerate or Nt < Nf)."""
+        return int(self.R.shape[0])
+
+    @property
+    def Ns(self) -> int:
+        """Number of coordination matrices."""
+        return int(self.H.shape[0])
+
+
+def _check_g_phi(g, phi):
+    g = as_array("g", g, shape=(None, None), names=("Nt", "Nf"))
+    Nt, Nf = g.shape
+    if Nt < 1 or Nf < 1:
+        raise ValueError(f"g: expected shape (Nt, Nf) with Nt, Nf >= 1, got {g.shape}")
+    phi = np.ones((Nt, 1)) if phi is None else _check_phi(phi, Nt=Nt)
+    return g, phi
+
+
+def reprojection_basis(g, phi=None) -> ReprojectionBasis:
+    """Precompute the (g, phi) factors of the fast reprojection (module docstring).
+
+    Parameters
+    ----------
+    g : array_like, shape (Nt, Nf)
+        DMP basis values g_i(x_t) of Eq. 2.
+    phi : array_like, shape (Nt, Ns), optional
+        Segment activations of Eq. 22 (None: Ns = 1, phi = 1).
+
+    Returns
+    -------
+    basis : ReprojectionBasis
+        Reusable for every update that keeps g and phi (they are fixed for a DMP).
+    """
+    g, phi = _check_g_phi(g, phi)
+    Nt = g.shape[0]
+    Ns = phi.shape[1]
+    Q, S, Vt = np.linalg.svd(g, full_matrices=False)
+    if not S[0] > 0:
+        raise ValueError("g: expected a non-zero basis matrix, got all zeros")
+    k = int(np.count_nonzero(S > RCOND_BASIS * S[0]))
+    Q, S, Vt = Q[:, :k], S[:k], Vt[:k]
+    W = (Q[:, None, :] * phi[:, :, None]).reshape(Nt, Ns * k)
+    H = (W.T @ W).reshape(Ns, k, Ns, k)
+    return ReprojectionBasis(R=S[:, None] * Vt, R_pinv=Vt.T / S[None, :], H=H)
+
+
+def _resolve_basis(g, phi, basis, Ns):
+    if basis is None:
+        if g is None:
+            raise ValueError("g: expected the (Nt, Nf) basis matrix (or basis=...), got None")
+        basis = reprojection_basis(g, phi)
+    elif not isinstance(basis, ReprojectionBasis):
+        raise ValueError(f"basis: expected a ReprojectionBasis, got {type(basis).__name__}")
+    if basis.Ns != Ns:
+        raise ValueError(
+            f"phi: expected Ns = {Ns} segments (as in Omegas), got {basis.Ns} activation columns"
+        )
+    return basis
+
+
+def _kron_gram(C: np.ndarray, H: np.ndarray) -> np.ndarray:
+    """sum_{s,s'} C[s, s'] kron H[s, :, s', :] -> shape (a k, b k); C: (Ns, Ns, a, b)."""
+    Ns, _, a, b = C.shape
+    k = H.shape[1]
+    X = C.transpose(2, 3, 0, 1).reshape(a * b, Ns * Ns)
+    Y = H.transpose(0, 2, 1, 3).reshape(Ns * Ns, k * k)
+    return (X @ Y).reshape(a, b, k, k).transpose(0, 2, 1, 3).reshape(a * k, b * k)
+
+
+def _kron_apply(Z: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(I_a kron Z) X for Z: (p, q) and X: (a q,) or (a q, m)."""
+    q = Z.shape[1]
+    if X.ndim == 1:
+        return (X.reshape(-1, q) @ Z.T).reshape(-1)
+    m = X.shape[1]
+    return np.matmul(Z, X.reshape(-1, q, m)).reshape(-1, m)
+
+
+def _kron_sandwich(Z: np.ndarray, X: np.ndarray) -> np.ndarray:
+    """(I_a kron Z) X (I_a kron Z)^T for Z: (p, q) and X: (a q, a q)."""
+    p, q = Z.shape
+    a = X.shape[0] // q
+    left = np.matmul(Z, X.reshape(a, q, a * q))  # (a, p, a q): (I kron Z) X
+    return np.matmul(left.reshape(a * p, a, q), Z.T).reshape(a * p, a * p)
+
+
+def _gram_blocks(Omegas_hat, Omegas, basis):
+    C = np.einsum("sda,pdb->spab", Omegas_hat, Omegas_hat)
+    D = np.einsum("sda,pdb->spab", Omegas_hat, Omegas)
+    return _kron_gram(C, basis.H), _kron_gram(D, basis.H)
+
+
+def _solve_spd(A: np.ndarray, B: np.ndarray, hermitian_pinv_rcond=RCOND_SOLVE) -> np.ndarray:
+    """A^+ B for symmetric PSD A: Cholesky if well conditioned, else an eigh pseudoinverse.
+
+    The eigenvalue cutoff is relative to the largest eigenvalue; A = A_tilde^T A_tilde is
+    well-scaled (orthonormalised basis), so 1e-10 on eigenvalues is 1e-5 on singular values.
+    """
+    c, info = lapack.dpotrf(A, lower=False, clean=True, overwrite_a=False)
+    if info == 0:
+        anorm = np.abs(A).sum(axis=0).max()
+        rcond, info2 = lapack.dpocon(c, anorm)
+        if info2 == 0 and rcond > RCOND_SOLVE:
+            return sla.cho_solve((c, False), B, check_finite=False)
+    w, V = np.linalg.eigh(A)
+    keep = w > hermitian_pinv_rcond * max(w[-1], 0.0)
+    if not keep.any():
+        return np.zeros((A.shape[1], *B.shape[1:]))
+    Vk = V[:, keep]
+    return Vk @ ((Vk.T @ B) / w[keep].reshape((-1,) + (1,) * (B.ndim - 1)))
+
+
+def _lu_solve_checked(A: np.ndarray, B: np.ndarray):
+    """A^-1 B via LU if A is well conditioned, else None."""
+    # Factor A^T: for a C-ordered A that is a Fortran-ordered view, so LAPACK needs no copy; then
+    # A X = B is solved as (A^T)^T X = B. The 1-norm of A^T is the inf-norm of A.
+    At = A.T
+    anorm = np.abs(A).sum(axis=1).max()
+    lu, piv, info = lapack.dgetrf(At, overwrite_a=False)
+    if info != 0:
+        return None
+    rcond, info2 = lapack.dgecon(lu, anorm, norm="1")
+    if info2 != 0 or not rcond > RCOND_SOLVE:
+        return None
+    X, info3 = lapack.dgetrs(lu, piv, B, trans=1)
+    return X if info3 == 0 else None
+
+
+def _check_pair(Omegas_hat, Omegas):
+    Omegas_hat = _check_omegas("Omegas_hat", Omegas_hat)
+    Ns, d, _ = Omegas_hat.shape
+    Omegas = _check_omegas("Omegas", Omegas, d=d, Ns=Ns)
+    return Omegas_hat, Omegas
+
+
+def _latent_mq(AtA, AtB):
+    """M_Q = A_tilde^+ B_tilde = (A^T A)^+ A^T B in the orthonormalised coordinates."""
+    return _solve_spd(AtA, AtB)
+
+
+def projection_matrix(Omegas_hat, Omegas, g, phi=None, *, basis=None) -> np.ndarray:
+    """M = (O_hat Psi_hat^T)^+ (O Psi^T) of Section III-B / Eq. 26, without the (Nt d)-row matrices.
+
+    Parameters
+    ----------
+    Omegas_hat : array_like, shape (Ns, d, r_hat) or (d, r_hat)
+        Previous coordination matrices Omega_hat_s.
+    Omegas : array_like, shape (Ns, d, r) or (d, r)
+        New coordination matrices Omega_s.
+    g : array_like, shape (Nt, Nf), or None if ``basis`` is given
+        DMP basis g_i(x_t) (Eq. 2).
+    phi : array_like, shape (Nt, Ns), optional
+        Segment activations (Eq. 22); None for Ns = 1.
+    basis : ReprojectionBasis, optional
+        Precomputed :func:`reprojection_basis` of (g, phi).
+
+    Returns
+    -------
+    M : ndarray, shape (r_hat Nf, r Nf)
+        Maps new latent weights omega to the old ones: O_hat Psi_hat^T M omega is the least-squares
+        approximation of O Psi^T omega (module docstring for the rank-deficient case).
+    """
+    Omegas_hat, Omegas = _check_pair(Omegas_hat, Omegas)
+    basis = _resolve_basis(g, phi, basis, Omegas_hat.shape[0])
+    AtA, AtB = _gram_blocks(Omegas_hat, Omegas, basis)
+    return _m_from_mq(_latent_mq(AtA, AtB), basis)
+
+
+def _m_from_mq(MQ: np.ndarray, basis: ReprojectionBasis) -> np.ndarray:
+    """M = (I kron R^+) M_Q (I kron R)."""
+    left = _kron_apply(basis.R_pinv, MQ)  # (r_hat Nf, r k)
+    return _kron_apply(basis.R.T, left.T).T  # right factor: X (I kron R) = ((I kron R^T) X^T)^T
+
+
+def _check_distribution(mu_hat, Sigma_hat, n_hat):
+    mu_hat = as_array("mu_hat", mu_hat, shape=(n_hat,), names=("r_hat*Nf",))
+    Sigma_hat = as_array(
+        "Sigma_hat", Sigma_hat, shape=(n_hat, n_hat), names=("r_hat*Nf", "r_hat*Nf")
+    )
+    scale = max(np.abs(Sigma_hat).max(), np.finfo(float).tiny)
+    asym = np.abs(Sigma_hat - Sigma_hat.T).max()
+    if asym > 1e-8 * scale:
+        raise ValueError(
+            f"Sigma_hat: expected a symmetric matrix, got max |Sigma - Sigma^T| = {asym:.3g}"
+        )
+    return mu_hat, Sigma_hat
+
+
+def _symmetrise(S: np.ndarray) -> np.ndarray:
+    return 0.5 * (S + S.T)
+
+
+def _pinv_explicit(M: np.ndarray) -> np.ndarray:
+    """M^+ of an explicit M (fallback path): LU for a well-conditioned square M, else SVD pinv."""
+    if M.shape[0] == M.shape[1]:
+        Minv = _lu_solve_checked(M, np.eye(M.shape[0]))
+        if Minv is not None:
+            return Minv
+    return np.linalg.pinv(M, rcond=PINV_RCOND)
+
+
+def _null_space_of_transpose(P: np.ndarray) -> np.ndarray:
+    """Orthonormal basis N0 (m, m - n) of null(P^T) for a tall P (m, n) of full column rank."""
+    m, n = P.shape
+    qr, tau, _, info = lapack.dgeqrf(P)
+    if info != 0:  # pragma: no cover - LAPACK argument error
+        raise np.linalg.LinAlgError(f"dgeqrf failed with info={info}")
+    C = np.zeros((m, m - n), order="F")
+    C[n:, :] = np.eye(m - n)
+    lwork = max(1, 64 * (m - n))
+    N0, _, info = lapack.dormqr("L", "N", qr, tau, C, lwork)
+    if info != 0:  # pragma: no cover
+        raise np.linalg.LinAlgError(f"dormqr failed with info={info}")
+    return N0
+
+
+def _pinv_core(AtA: np.ndarray, AtB: np.ndarray, basis: ReprojectionBasis, r_hat: int, r: int):
+    """Factors of M^+ for r <= r_hat and rank(G) = Nf, without forming M (None if ill-posed).
+
+    With X = I kron R^-1, Y = I kron R, Q = A~^T A~, P = A~^T B~, M = X Q^-1 P Y. Complete M by
+    N = X^-T Q N0, N0 an orthonormal basis of null(P^T): N^T M = N0^T P Y = 0, so
+    [M N]^-1 = [M^+; N^+]. Since [M N] = X Q^-1 W with W = [P Y, Q (X^T X)^-1 Q N0] and
+    X^T X = I kron S^-2,
+
+        M^+ = Y^-1 Z_1 X^-1,  N^+ = Z_2 X^-1,  [Z_1; Z_2] = [P, K]^-1 Q,  K = Q (I kron S^2) Q N0.
+
+    For r = r_hat there is no N and M^-1 = Y^-1 P^-1 Q X^-1. Returns (Z, QN0) with QN0 = Q N0
+    (columns scaled like K) or None when [P, K] is ill-conditioned.
+    """
+    n_hat = AtA.shape[0]
+    n = AtB.shape[1]
+    if n == n_hat:
+        Z = _lu_solve_checked(AtB, AtA)
+        return None if Z is None else (Z, None)
+    N0 = _null_space_of_transpose(AtB)
+    QN0 = AtA @ N0
+    s2 = np.tile(np.sum(basis.R**2, axis=1), r_hat)  # diag of I kron S^2 (rows of R = S V^T)
+    K = AtA @ (s2[:, None] * QN0)
+    scale = 1.0 / np.linalg.norm(K, axis=0)
+    K *= scale
+    QN0 *= scale
+    Z = _lu_solve_checked(np.hstack([AtB, K]), AtA)
+    return None if Z is None else (Z, QN0)
+
+
+def _mpinv_from_core(Z1: np.ndarray, basis: ReprojectionBasis) -> np.ndarray:
+    """M^+ = Y^-1 Z_1 X^-1 = (I kron R^-1) Z_1 (I kron R), shape (r Nf, r_hat Nf)."""
+    left = _kron_apply(basis.R_pinv, Z1)
+    return _kron_apply(basis.R.T, left.T).T
+
+
+def reproject(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi=None, *, basis=None):
+    """KL-optimal weight distribution for new coordination matrices (Eqs. 16-17).
+
+    Parameters
+    ----------
+    mu_hat : array_like, shape (r_hat Nf,)
+        Old mean mu_hat_w, ordered [omega_1; ...; omega_r_hat].
+    Sigma_hat : array_like, shape (r_hat Nf, r_hat Nf)
+        Old covariance Sigma_hat_w (symmetric).
+    Omegas_hat : array_like, shape (Ns, d, r_hat) or (d, r_hat)
+        Old coordination matrices.
+    Omegas : array_like, shape (Ns, d, r) or (d, r)
+        New coordination matrices (r < r_hat after an IDR drop; r > r_hat is allowed too).
+    g : array_like, shape (Nt, Nf), or None if ``basis`` is given
+        DMP basis (Eq. 2).
+    phi : array_like, shape (Nt, Ns), optional
+        Segment activations (Eq. 22); None for Ns = 1.
+    basis : ReprojectionBasis, optional
+        Precomputed :func:`reprojection_basis` of (g, phi).
+
+    Returns
+    -------
+    mu : ndarray, shape (r Nf,)
+        mu_w = M^+ mu_hat (Eq. 16).
+    Sigma : ndarray, shape (r Nf, r Nf)
+        Sigma_w of Eq. 17, symmetrised.
+    """
+    Omegas_hat, Omegas = _check_pair(Omegas_hat, Omegas)
+    Ns, _, r_hat = Omegas_hat.shape
+    r = Omegas.shape[2]
+    basis = _resolve_basis(g, phi, basis, Ns)
+    Nf = basis.Nf
+    mu_hat, Sigma_hat = _check_distribution(mu_hat, Sigma_hat, r_hat * Nf)
+    AtA, AtB = _gram_blocks(Omegas_hat, Omegas, basis)
+    core = _pinv_core(AtA, AtB, basis, r_hat, r) if (r <= r_hat and basis.k == Nf) else None
+    if core is not None:
+        Z, QN0 = core
+        n = r * Nf
+        Mp = _mpinv_from_core(Z[:n], basis)
+        mu = Mp @ mu_hat  # Eq. 16
+        S = Sigma_hat
+        if QN0 is not None:
+            # e = M mu - mu_hat = -N N^+ mu_hat, N = X^-T Q N0 = (I kron R^T) Q N0
+            e = -_kron_apply(basis.R.T, QN0 @ (Z[n:] @ _kron_apply(basis.R, mu_hat)))
+            S = Sigma_hat + np.outer(e, e)
+        return mu, _symmetrise(Mp @ S @ Mp.T)  # Eq. 17
+    # fallback: form M and use an explicit (SVD-based if needed) pseudoinverse
+    M = _m_from_mq(_latent_mq(AtA, AtB), basis)
+    Mp = _pinv_explicit(M)
+    mu = Mp @ mu_hat
+    e = M @ mu - mu_hat
+    Sigma = Mp @ (Sigma_hat + np.outer(e, e)) @ Mp.T
+    return mu, _symmetrise(Sigma)
+
+
+def reproject_samples(W_hat, M) -> np.ndarray:
+    """Carry weight samples across a change of Omega: w = M^+ w_hat (as mu in Eq. 16).
+
+    Used for the REPS reuse buffer: the mean of the reprojected samples is the reprojected mean.
+
+    Parameters
+    ----------
+    W_hat : array_like, shape (N, r_hat Nf)
+        Samples in the old latent space.
+    M : array_like, shape (r_hat Nf, r Nf)
+        Projection matrix from :func:`projection_matrix`.
+
+    Returns
+    -------
+    W : ndarray, shape (N, r Nf)
+        The samples in the new latent space.
+    """
+    M = as_array("M", M, shape=(None, None), names=("r_hat*Nf", "r*Nf"))
+    W_hat = as_array("W_hat", W_hat, shape=(None, M.shape[0]), names=("N", "r_hat*Nf"))
+    if M.shape[0] == M.shape[1]:
+        out = _lu_solve_checked(M, W_hat.T)
+        if out is not None:
+            return out.T
+    return np.linalg.lstsq(M, W_hat.T, rcond=PINV_RCOND)[0].T
+
+
+# ---------------------------------------------------------------------------------------------
+# literal reference implementation (Eqs. 12-17, 26)
+# ---------------------------------------------------------------------------------------------
+
+
+def _dense_design(Omegas, g, phi, build):
+    """O Psi^T of Eqs. 12-13 / 26, shape (Nt d, r Nf)."""
+    Nt, Nf = g.shape
+    Ns, d, r = Omegas.shape
+    Omega_t = interpolate_coordination(Omegas, phi)  # (Nt, d, r), Eq. 23
+    if build == "auto":
+        build = "kron" if (Nt * d) * (Nt * r) <= _MAX_KRON_ENTRIES else "blocks"
+    if build == "kron":
+        if Ns == 1:
+            O = np.kron(np.eye(Nt), Omegas[0])  # Eq. 12: I_Nt kron Omega
+        else:
+            O = sla.block_diag(*Omega_t)  # Eq. 26
+        PsiT = np.vstack([np.kron(np.eye(r), g[t][None, :]) for t in range(Nt)])  # Eq. 13
+        return O @ PsiT
+    if build == "blocks":
+        # block row t of O Psi^T is Omega^t (I_r kron g_t^T) = Omega^t kron g_t^T
+        return np.einsum("tda,ti->tdai", Omega_t, g).reshape(Nt * d, r * Nf)
+    raise ValueError(f"build: expected 'auto', 'kron' or 'blocks', got {build!r}")
+
+
+def projection_matrix_dense(Omegas_hat, Omegas, g, phi=None, *, build="auto") -> np.ndarray:
+    """Literal M = pinv(O_hat Psi_hat^T) O Psi^T (Eqs. 12-14, 26), the tests' reference.
+
+    Parameters
+    ----------
+    Omegas_hat : array_like, shape (Ns, d, r_hat) or (d, r_hat)
+        Old coordination matrices.
+    Omegas : array_like, shape (Ns, d, r) or (d, r)
+        New coordination matrices.
+    g : array_like, shape (Nt, Nf)
+        DMP basis (Eq. 2).
+    phi : array_like, shape (Nt, Ns), optional
+        Segment activations (Eq. 22); None for Ns = 1.
+    build : {'auto', 'kron', 'blocks'}
+        'kron' builds O = I_Nt kron Omega (block diagonal of Omega^t, Eq. 26) and Psi of Eq. 13
+        with Kronecker products; 'blocks' stacks the block rows Omega^t kron g_t^T of their
+        product directly (for Nt where O would not fit in memory); 'auto' picks 'kron' when O has
+        at most 2e7 entries.
+
+    Returns
+    -------
+    M : ndarray, shape (r_hat Nf, r Nf)
+    """
+    Omegas_hat, Omegas = _check_pair(Omegas_hat, Omegas)
+    g, phi = _check_g_phi(g, phi)
+    _check_phi(phi, Ns=Omegas_hat.shape[0])
+    A = _dense_design(Omegas_hat, g, phi, build)
+    B = _dense_design(Omegas, g, phi, build)
+    return np.linalg.pinv(A) @ B
+
+
+def reproject_dense(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi=None, *, build="auto"):
+    """Literal Eqs. 16-17 with pseudoinverses, the tests' reference for :func:`reproject`.
+
+    Parameters
+    ----------
+    mu_hat : array_like, shape (r_hat Nf,)
+    Sigma_hat : array_like, shape (r_hat Nf, r_hat Nf)
+    Omegas_hat : array_like, shape (Ns, d, r_hat) or (d, r_hat)
+    Omegas : array_like, shape (Ns, d, r) or (d, r)
+    g : array_like, shape (Nt, Nf)
+    phi : array_like, shape (Nt, Ns), optional
+    build : {'auto', 'kron', 'blocks'}
+        See :func:`projection_matrix_dense`.
+
+    Returns
+    -------
+    mu : ndarray, shape (r Nf,)
+        M^+ mu_hat (Eq. 16).
+    Sigma : ndarray, shape (r Nf, r Nf)
+        M^+ [Sigma_hat + e e^T] M^+^T with e = M mu - mu_hat (Eq. 17), symmetrised.
+
+    Notes
+    -----
+    M^+ uses ``numpy.linalg.pinv(M, rcond=PINV_RCOND)``; pinv of O_hat Psi_hat^T uses numpy's
+    default cutoff.
+    """
+    M = projection_matrix_dense(Omegas_hat, Omegas, g, phi, build=build)
+    mu_hat, Sigma_hat = _check_distribution(mu_hat, Sigma_hat, M.shape[0])
+    Mp = np.linalg.pinv(M, rcond=PINV_RCOND)
+    mu = Mp @ mu_hat
+    e = M @ mu - mu_hat
+    Sigma = Mp @ (Sigma_hat + np.outer(e, e)) @ Mp.T
+    return mu, _symmetrise(Sigma)
