@@ -41,6 +41,8 @@ class TaskDefaults:
 DEFAULTS = {
     "planar": TaskDefaults(runs=20, updates=200, rollouts=20, reuse=4, n_basis=20,
                            noise_std=0.1, n_demos=20),
+    "circle": TaskDefaults(runs=10, updates=200, rollouts=20, reuse=4, n_basis=15,
+                           noise_std=0.1, n_demos=20),
 }
 
 
@@ -50,6 +52,10 @@ def make_task(name: str):
         from drdmp_core.tasks import PlanarViaPointTask
 
         return PlanarViaPointTask()
+    if name == "circle":
+        from drdmp_core.tasks import CircleTask
+
+        return CircleTask()
     raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {name!r}")
 
 

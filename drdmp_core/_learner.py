@@ -45,6 +45,8 @@ from drdmp_core._validation import as_array, check_int, check_positive
 
 __all__ = ["Batch", "Learner"]
 
+
+
 _FORMAT = "drdmp-learner/1"
 
 
@@ -143,6 +145,7 @@ class Learner:
         nt = dmp.n_steps
         self.phi = _mcmu.segment_activations(nt, config.ns) if config.method != "pdr" else None
         self._responses: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
+        self._rbasis = None
         self._check_state()
 
     # ------------------------------------------------------------------ construction
@@ -168,6 +171,7 @@ class Learner:
         alpha: float = 0.5,
         rule: str = "reps",
         pibb_h: float = 10.0,
+        cov_rate: float = 0.3,
         ridge: float = 1e-8,
         y0=None,
         g=None,
@@ -179,7 +183,7 @@ class Learner:
         ----------
         demos : ndarray, shape (N, Nt, d) or (Nt, d)
             Demonstrated trajectories (time-aligned, N_t samples over ``duration``).
-        method, ns, r, mf, eta, alpha, epsilon, rule, pibb_h
+        method, ns, r, mf, eta, alpha, epsilon, rule, pibb_h, cov_rate
             See :class:`MethodConfig`.
         rollouts : int
             Rollouts per update K (>= 2).
@@ -213,7 +217,7 @@ class Learner:
             Y = Y[None]
         n_demos, nt, d = Y.shape
         config = MethodConfig(method=method, r=r, ns=ns, mf=mf, eta=eta, alpha=alpha,
-                              epsilon=epsilon, rule=rule, pibb_h=pibb_h)
+                              epsilon=epsilon, rule=rule, pibb_h=pibb_h, cov_rate=cov_rate)
         r0 = config.initial_r(d)
         if config.method == "pdr" and r0 > d * n_basis:
             raise ValueError(f"mf: expected M_f <= d*N_f = {d * n_basis}, got {r0}")
@@ -427,11 +431,12 @@ class Learner:
             Omega, mu, Sigma, self.sigma_f2 = _em.em_update(
                 f, w, g, self.Omegas[0], self.mu_w, self.Sigma_w, self.sigma_f2)
             self.Omegas = Omega[None]
-            self._reproject_buffer(Omega_old)
+            self._apply_to_buffer(_reprojection.reprojection_operator(
+                Omega_old, self.Omegas, g, self.phi, basis=self._reprojection_basis()))
             self.mu_w, self.Sigma_w = mu, regularize_covariance(Sigma, ridge=self.ridge)
             return
         mu, Sigma = weighted_ml(params, w)
-        Sigma = regularize_covariance(Sigma, ridge=self.ridge)
+        Sigma = cfg.cov_rate * Sigma + (1.0 - cfg.cov_rate) * self.Sigma_w
         if cfg.method == "pdr":
             Omega_old = self.Omegas[0]
             Omega, mu, Sigma, self.F_co, _ = _pdr.pdr_update(
@@ -442,19 +447,20 @@ class Learner:
         elif cfg.updates_omega:
             F_new = weighted_excitation(f, P)
             Omegas_old = self.Omegas
-            Omegas, _, self.F_co, _ = _mcmu.mcmu_step(
+            self.Omegas, _, self.F_co, _ = _mcmu.mcmu_step(
                 F_new, self.F_co, self.phi, self.latent_dim, alpha=cfg.alpha, eta=cfg.idr_eta)
-            mu, Sigma = _reprojection.reproject(mu, Sigma, Omegas_old, Omegas, g, self.phi)
-            self.Omegas = Omegas
-            self._reproject_buffer(Omegas_old)
+            Mp = _reprojection.reprojection_operator(Omegas_old, self.Omegas, g, self.phi,
+                                                     basis=self._reprojection_basis())
+            mu, Sigma = Mp @ mu, Mp @ Sigma @ Mp.T  # Eqs. 16-17
+            self._apply_to_buffer(Mp)
         self.mu_w = mu
         self.Sigma_w = regularize_covariance(Sigma, ridge=self.ridge)
 
-    def _reproject_buffer(self, Omegas_old: np.ndarray) -> None:
-        """Carry the buffered samples into the new latent space, like mu_w (Eq. 16)."""
-        M = _reprojection.projection_matrix(Omegas_old, self.Omegas, self.dmp.basis, self.phi)
-        for b in self._buffer:
-            b["params"] = _reprojection.reproject_samples(b["params"], M)
+    def _reprojection_basis(self):
+        """Orthonormalised basis and Gram blocks of the reprojection (fixed for a run)."""
+        if self._rbasis is None:
+            self._rbasis = _reprojection.reprojection_basis(self.dmp.basis, self.phi)
+        return self._rbasis
 
     def _apply_to_buffer(self, N: np.ndarray) -> None:
         """Map the buffered samples with ``N`` (old -> new coordinates): omega = N omega_hat."""

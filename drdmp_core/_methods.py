@@ -49,6 +49,9 @@ class MethodConfig:
         Sample-weighting rule of the Gaussian weighted ML update.
     pibb_h : float
         PI-BB temperature ``h`` (``rule='pibb'`` only).
+    cov_rate : float
+        Learning rate beta of the covariance, ``Sigma_w <- beta Sigma_ML + (1 - beta) Sigma_w``
+        (1 is the plain weighted ML update; see docs/decisions.md for why the default is lower).
     """
 
     method: str
@@ -60,6 +63,7 @@ class MethodConfig:
     epsilon: float = 0.5
     rule: str = "reps"
     pibb_h: float = 10.0
+    cov_rate: float = 0.3
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -90,6 +94,8 @@ class MethodConfig:
         object.__setattr__(self, "alpha", check_probability("alpha", self.alpha, open_left=True))
         object.__setattr__(self, "epsilon", check_positive("epsilon", self.epsilon))
         object.__setattr__(self, "pibb_h", check_positive("pibb_h", self.pibb_h))
+        object.__setattr__(
+            self, "cov_rate", check_probability("cov_rate", self.cov_rate, open_left=True))
 
     @property
     def updates_omega(self) -> bool:

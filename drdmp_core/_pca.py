@@ -78,8 +78,14 @@ def pca_basis(F, weights=None) -> tuple[np.ndarray, np.ndarray]:
             raise ValueError("weights: expected at least one positive weight, got all zeros")
         mean = (F @ w) / total
         Fbar = (F - mean[:, None]) * np.sqrt(w)[None, :]
-    # U must be (d, d); the full V (Nt, Nt) is only needed (and cheap) when Nt < d.
-    U, s, _ = np.linalg.svd(Fbar, full_matrices=Nt < d)
+    if Nt > d:
+        # F-bar = R^T Q^T with Fbar^T = Q R (thin QR): the left singular vectors and singular
+        # values of F-bar are those of the small (d, d) R^T, without computing V (Nt, d).
+        R = np.linalg.qr(Fbar.T, mode="r")
+        U, s, _ = np.linalg.svd(R.T)
+    else:
+        # U must be (d, d); the full V (Nt, Nt) is only needed (and cheap) when Nt < d.
+        U, s, _ = np.linalg.svd(Fbar, full_matrices=Nt < d)
     sigma = np.zeros(d)
     sigma[: s.size] = s
     return canonical_signs(U), sigma

@@ -427,6 +427,34 @@ def reproject(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi=None, *, basis=None)
     return mu, _symmetrise(Sigma)
 
 
+def reprojection_operator(Omegas_hat, Omegas, g, phi=None, *, basis=None) -> np.ndarray:
+    """The operator M^+ of Eqs. 16-17, explicitly: old latent weights -> new latent weights.
+
+    With it, ``mu = M^+ mu_hat`` (Eq. 16) and ``Sigma = M^+ Sigma_hat M^+T`` (Eq. 17: its
+    outer-product term is annihilated, since ``M^+ (M M^+ mu_hat - mu_hat) = 0``), and the REPS
+    reuse buffer is carried over with the same matrix, ``w = M^+ w_hat``. Computing it once per
+    update is what keeps a REPS + MCMU update within its time budget.
+
+    Parameters
+    ----------
+    Omegas_hat, Omegas, g, phi, basis
+        As in :func:`reproject`.
+
+    Returns
+    -------
+    Mp : ndarray, shape (r Nf, r_hat Nf)
+    """
+    Omegas_hat, Omegas = _check_pair(Omegas_hat, Omegas)
+    Ns, _, r_hat = Omegas_hat.shape
+    r = Omegas.shape[2]
+    basis = _resolve_basis(g, phi, basis, Ns)
+    AtA, AtB = _gram_blocks(Omegas_hat, Omegas, basis)
+    core = _pinv_core(AtA, AtB, basis, r_hat, r) if (r <= r_hat and basis.k == basis.Nf) else None
+    if core is not None:
+        return _mpinv_from_core(core[0][: r * basis.Nf], basis)
+    return _pinv_explicit(_m_from_mq(_latent_mq(AtA, AtB), basis))
+
+
 def reproject_samples(W_hat, M) -> np.ndarray:
     """Carry weight samples across a change of Omega: w = M^+ w_hat (as mu in Eq. 16).
 
@@ -507,6 +535,12 @@ def projection_matrix_dense(Omegas_hat, Omegas, g, phi=None, *, build="auto") ->
     A = _dense_design(Omegas_hat, g, phi, build)
     B = _dense_design(Omegas, g, phi, build)
     return np.linalg.pinv(A) @ B
+
+
+def reprojection_operator_dense(Omegas_hat, Omegas, g, phi=None, *, build="auto") -> np.ndarray:
+    """Literal ``M^+`` with ``M`` from :func:`projection_matrix_dense` (reference, tests)."""
+    return np.linalg.pinv(projection_matrix_dense(Omegas_hat, Omegas, g, phi, build=build),
+                          rcond=PINV_RCOND)
 
 
 def reproject_dense(mu_hat, Sigma_hat, Omegas_hat, Omegas, g, phi=None, *, build="auto"):

@@ -78,10 +78,11 @@ class PlanarViaPointTask:
     n_steps: int = 100
     duration: float = 1.0
     via_times: tuple[float, ...] = (0.3, 0.6)
-    via_points: tuple[tuple[float, float], ...] = ((7.5, 3.5), (-1.0, 4.5))
+    via_points: tuple[tuple[float, float], ...] = ((7.6, 4.5), (-2.0, 3.4))
     bump_centers: tuple[float, float] = (0.3, 0.7)
     bump_width: float = 0.1
     c_u: float = 0.025
+    c_x: float = 100.0
     link_length: float = 1.0
     name: str = field(default="planar", init=False)
 
@@ -127,7 +128,7 @@ class PlanarViaPointTask:
         """
         n = check_int("n", n, minimum=1)
         d, t = self.n_dims, self.t
-        A = rng.normal(0.0, np.sqrt(1.0 / (4 * d)), size=(n, 2, d))
+        A = rng.normal(0.0, 1.0 / (4 * d), size=(n, 2, d))
         bumps = np.stack([np.exp(-((t - c) ** 2) / self.bump_width**2) for c in self.bump_centers])
         return self.nominal()[None] + np.einsum("nad,at->ntd", A, bumps)
 
@@ -152,7 +153,7 @@ class PlanarViaPointTask:
         r = -self.c_u * dt * np.einsum("ktd,d->kt", ydd**2, self.accel_weights)
         for idx, xv in zip(self.via_indices, self.via_points, strict=True):
             x = planar_forward_kinematics(y[:, idx], self.links)
-            r[:, idx] -= ((x - np.asarray(xv)) ** 2).sum(-1)
+            r[:, idx] -= self.c_x * ((x - np.asarray(xv)) ** 2).sum(-1)
         return r
 
     def end_effector(self, y: np.ndarray) -> np.ndarray:
