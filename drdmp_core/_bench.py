@@ -65,7 +65,7 @@ def run_seed(seed: int, run: int) -> int:
 
 
 def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: int, seed: int,
-             n_basis: int, noise_std: float, n_demos: int) -> dict:
+             n_basis: int, noise_std: float, n_demos: int, keep_policy: bool = False) -> dict:
     """One learning run; returns its per-update mean returns and latent dimensions.
 
     Returns
@@ -73,7 +73,8 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
     result : dict
         ``reward`` (U+1,) mean return of the rollouts of the policy after u updates,
         ``latent_dim`` (U+1,), ``seed``, ``wall_s``, ``final_mean_reward`` (return of the final
-        mean policy without exploration).
+        mean policy without exploration); with ``keep_policy`` also ``initial_mean_y`` and
+        ``final_mean_y`` (Nt, d), the mean policy's trajectory before and after learning.
     """
     t0 = time.perf_counter()
     task = make_task(task_name)
@@ -82,6 +83,7 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
     learner = Learner.from_demonstrations(
         demos, rollouts=rollouts, reuse=reuse, seed=seed + 1, n_basis=n_basis,
         duration=task.duration, noise_std=noise_std, **config)
+    initial_y = learner.mean_trajectory().y[0] if keep_policy else None
     rewards, dims = [], []
     for u in range(updates + 1):
         batch = learner.ask()
@@ -92,8 +94,12 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
             learner.tell(r)
     mean = learner.mean_trajectory()
     final = float(task.rewards(mean.y, mean.ydd).sum())
-    return {"reward": rewards, "latent_dim": dims, "seed": seed,
-            "final_mean_reward": final, "wall_s": time.perf_counter() - t0}
+    out = {"reward": rewards, "latent_dim": dims, "seed": seed,
+           "final_mean_reward": final, "wall_s": time.perf_counter() - t0}
+    if keep_policy:
+        out["initial_mean_y"] = initial_y
+        out["final_mean_y"] = mean.y[0]
+    return out
 
 
 def ci95(x: np.ndarray, axis: int = 0) -> np.ndarray:
@@ -105,57 +111,113 @@ def ci95(x: np.ndarray, axis: int = 0) -> np.ndarray:
     return stats.t.ppf(0.975, n - 1) * x.std(axis=axis, ddof=1) / np.sqrt(n)
 
 
-def run_benchmark(task: str, method: str, *, r=None, ns: int = 1, mf=None, runs=None,
-                  updates=None, rollouts=None, reuse=None, seed: int = 0, jobs: int = 1,
-                  progress: bool = True, extra: dict | None = None) -> dict:
-    """Run ``runs`` seeded learning runs in parallel and aggregate them (the JSON contract)."""
-    if task not in DEFAULTS:
-        raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {task!r}")
-    dflt = DEFAULTS[task]
-    runs = check_int("runs", dflt.runs if runs is None else runs, minimum=1)
-    updates = check_int("updates", dflt.updates if updates is None else updates, minimum=0)
-    rollouts = check_int("rollouts", dflt.rollouts if rollouts is None else rollouts, minimum=2)
-    reuse = check_int("reuse", dflt.reuse if reuse is None else reuse, minimum=0)
+@dataclass(frozen=True)
+class BenchSpec:
+    """One benchmark: a method configuration on a task with its run settings."""
+
+    task: str
+    config: MethodConfig
+    runs: int
+    updates: int
+    rollouts: int
+    reuse: int
+    seed: int
+    extra: tuple = ()
+
+    @classmethod
+    def make(cls, task: str, method: str, *, r=None, ns: int = 1, mf=None, runs=None,
+             updates=None, rollouts=None, reuse=None, seed: int = 0,
+             extra: dict | None = None) -> BenchSpec:
+        """Validate the settings, filling in the task's defaults (the paper's settings)."""
+        if task not in DEFAULTS:
+            raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {task!r}")
+        dflt = DEFAULTS[task]
+        cfg = MethodConfig(method=method, r=r, ns=ns, mf=mf, **(extra or {}))
+        return cls(
+            task=task, config=cfg,
+            runs=check_int("runs", dflt.runs if runs is None else runs, minimum=1),
+            updates=check_int("updates", dflt.updates if updates is None else updates, minimum=0),
+            rollouts=check_int("rollouts", dflt.rollouts if rollouts is None else rollouts,
+                               minimum=2),
+            reuse=check_int("reuse", dflt.reuse if reuse is None else reuse, minimum=0),
+            seed=int(seed), extra=tuple(sorted((extra or {}).items())))
+
+    @property
+    def run_seeds(self) -> list[int]:
+        return [run_seed(self.seed, i) for i in range(self.runs)]
+
+    def run_args(self) -> list[tuple]:
+        """Arguments of :func:`run_once` for every run, in run order."""
+        dflt = DEFAULTS[self.task]
+        config = {k: v for k, v in self.config.to_dict().items()
+                  if k in ("method", "r", "ns", "mf")}
+        config.update(dict(self.extra))
+        return [(self.task, config, self.updates, self.rollouts, self.reuse, s, dflt.n_basis,
+                 dflt.noise_std, dflt.n_demos) for s in self.run_seeds]
+
+
+def run_many(args: list[tuple], *, jobs: int = 1, progress: bool = True, desc: str = "runs"
+             ) -> list[dict]:
+    """Execute :func:`run_once` for every argument tuple, over ``jobs`` spawned processes.
+
+    Results come back in the order of ``args`` whatever order the workers finish in, so a sweep
+    is deterministic for any ``jobs``.
+    """
     jobs = check_int("jobs", jobs, minimum=1)
-    cfg = MethodConfig(method=method, r=r, ns=ns, mf=mf, **(extra or {}))
-    config = {k: v for k, v in cfg.to_dict().items() if k in ("method", "r", "ns", "mf")}
-    config.update(extra or {})
-    t0 = time.perf_counter()
-    seeds = [run_seed(seed, i) for i in range(runs)]
-    args = [(task, config, updates, rollouts, reuse, s, dflt.n_basis, dflt.noise_std,
-             dflt.n_demos) for s in seeds]
-    results: list[dict | None] = [None] * runs
-    bar = _progress(runs, f"{task} {cfg.label}", progress)
-    if jobs == 1:
-        for i, a in enumerate(args):
-            results[i] = run_once(*a)
-            bar.update(1)
-    else:
-        ctx = multiprocessing.get_context("spawn")
-        with _single_threaded_children(), ProcessPoolExecutor(
-                max_workers=min(jobs, runs), mp_context=ctx) as ex:
-            futures = {ex.submit(run_once, *a): i for i, a in enumerate(args)}
-            for fut in as_completed(futures):
-                results[futures[fut]] = fut.result()
+    results: list[dict | None] = [None] * len(args)
+    bar = _progress(len(args), desc, progress)
+    try:
+        if jobs == 1 or len(args) == 1:
+            for i, a in enumerate(args):
+                results[i] = run_once(*a)
                 bar.update(1)
-    bar.close()
+        else:
+            ctx = multiprocessing.get_context("spawn")
+            with _single_threaded_children(), ProcessPoolExecutor(
+                    max_workers=min(jobs, len(args)), mp_context=ctx) as ex:
+                futures = {ex.submit(run_once, *a): i for i, a in enumerate(args)}
+                for fut in as_completed(futures):
+                    results[futures[fut]] = fut.result()
+                    bar.update(1)
+    finally:
+        bar.close()
+    return results  # type: ignore[return-value]
+
+
+def aggregate(spec: BenchSpec, results: list[dict], wall_s: float, jobs: int) -> dict:
+    """The contract JSON (DESIGN.md section 5) of the runs of one benchmark."""
+    cfg, dflt = spec.config, DEFAULTS[spec.task]
     R = np.array([res["reward"] for res in results])  # (runs, U+1)
     L = np.array([res["latent_dim"] for res in results], dtype=float)
     half = ci95(R)
     curve = [{"update": u, "reward_mean": float(R[:, u].mean()), "reward_ci95": float(half[u]),
-              "latent_dim_mean": float(L[:, u].mean()), "rollouts_used": u * rollouts}
-             for u in range(updates + 1)]
+              "latent_dim_mean": float(L[:, u].mean()), "rollouts_used": u * spec.rollouts}
+             for u in range(spec.updates + 1)]
     return {
-        "task": task, "method": method, "label": cfg.label, "r": cfg.r, "ns": cfg.ns,
-        "mf": cfg.mf, "runs": runs, "updates": updates, "rollouts": rollouts, "reuse": reuse,
-        "seed": seed, "curve": curve,
+        "task": spec.task, "method": cfg.method, "label": cfg.label, "r": cfg.r, "ns": cfg.ns,
+        "mf": cfg.mf, "runs": spec.runs, "updates": spec.updates, "rollouts": spec.rollouts,
+        "reuse": spec.reuse, "seed": spec.seed, "curve": curve,
         "final_reward_per_run": [float(x) for x in R[:, -1]],
         "reward_per_run": R.tolist(), "latent_dim_per_run": L.tolist(),
         "final_mean_policy_reward_per_run": [res["final_mean_reward"] for res in results],
-        "run_seeds": seeds, "wall_s": time.perf_counter() - t0, "jobs": jobs,
+        "run_seeds": spec.run_seeds, "wall_s": float(wall_s), "jobs": jobs,
+        "run_wall_s": [float(res["wall_s"]) for res in results],
         "settings": {**cfg.to_dict(), "n_basis": dflt.n_basis, "noise_std": dflt.noise_std,
                      "n_demos": dflt.n_demos},
     }
+
+
+def run_benchmark(task: str, method: str, *, r=None, ns: int = 1, mf=None, runs=None,
+                  updates=None, rollouts=None, reuse=None, seed: int = 0, jobs: int = 1,
+                  progress: bool = True, extra: dict | None = None) -> dict:
+    """Run ``runs`` seeded learning runs in parallel and aggregate them (the JSON contract)."""
+    spec = BenchSpec.make(task, method, r=r, ns=ns, mf=mf, runs=runs, updates=updates,
+                          rollouts=rollouts, reuse=reuse, seed=seed, extra=extra)
+    jobs = check_int("jobs", jobs, minimum=1)
+    t0 = time.perf_counter()
+    results = run_many(spec.run_args(), jobs=jobs, progress=progress,
+                       desc=f"{task} {spec.config.label}")
+    return aggregate(spec, results, time.perf_counter() - t0, jobs)
 
 
 def write_json(result: dict, path) -> Path:

@@ -142,6 +142,37 @@ def idr_rank(sigma, r, eta) -> int:
     return r - 1 if drop else r
 
 
+def subspace_overlap(Omegas_old, Omegas_new) -> float:
+    """Smallest cosine of the principal angles between new and old coordination subspaces.
+
+    For every segment s, the cosines are the singular values of Omega_old_s^T Omega_new_s
+    (orthonormal columns); the result is the minimum over the new columns and segments. It is 1
+    when every new latent direction lies in the old span (an IDR drop or a rotation within the
+    span) and near 0 when a new direction is almost orthogonal to the old subspace, which happens
+    when the PCA of Algorithm 1 swaps two nearly equal singular values. The reprojection of
+    Eqs. 16-17 then has to express the old distribution in a direction it has no information
+    about, and M^+ amplifies the mean and covariance by orders of magnitude.
+
+    Parameters
+    ----------
+    Omegas_old : array_like, shape (Ns, d, r_old)
+    Omegas_new : array_like, shape (Ns, d, r_new)
+
+    Returns
+    -------
+    overlap : float
+        In [0, 1].
+    """
+    Omegas_old = as_array("Omegas_old", Omegas_old, shape=(None, None, None),
+                          names=("Ns", "d", "r_old"))
+    Omegas_new = as_array("Omegas_new", Omegas_new,
+                          shape=(Omegas_old.shape[0], Omegas_old.shape[1], None),
+                          names=("Ns", "d", "r_new"))
+    cos = [np.linalg.svd(Oo.T @ On, compute_uv=False) for Oo, On in
+           zip(Omegas_old, Omegas_new, strict=True)]
+    return float(min(min(c.min(), 1.0) for c in cos))
+
+
 def _check_eta(eta) -> float:
     try:
         v = float(eta)

@@ -30,7 +30,7 @@ from pathlib import Path
 import numpy as np
 
 from drdmp_core import _em, _mcmu, _pdr, _reprojection
-from drdmp_core._cmu import weighted_excitation
+from drdmp_core._cmu import subspace_overlap, weighted_excitation
 from drdmp_core._dmp import DMP
 from drdmp_core._methods import MethodConfig
 from drdmp_core._pibb import pibb_weights
@@ -137,6 +137,8 @@ class Learner:
         self.epoch = 0
         self.rollouts_used = 0
         self.last_eta = float("nan")
+        self.last_overlap = float("nan")
+        self.omega_updates_truncated = 0
         self.history: list[dict] = []
         # reuse buffer: one entry per epoch (params (K, n), returns (K,), per-step (K, Nt) or
         # None, excitations (K, Nt, d))
@@ -172,6 +174,7 @@ class Learner:
         rule: str = "reps",
         pibb_h: float = 10.0,
         cov_rate: float = 0.3,
+        min_overlap: float = 0.5,
         ridge: float = 1e-8,
         y0=None,
         g=None,
@@ -183,7 +186,7 @@ class Learner:
         ----------
         demos : ndarray, shape (N, Nt, d) or (Nt, d)
             Demonstrated trajectories (time-aligned, N_t samples over ``duration``).
-        method, ns, r, mf, eta, alpha, epsilon, rule, pibb_h, cov_rate
+        method, ns, r, mf, eta, alpha, epsilon, rule, pibb_h, cov_rate, min_overlap
             See :class:`MethodConfig`.
         rollouts : int
             Rollouts per update K (>= 2).
@@ -217,7 +220,8 @@ class Learner:
             Y = Y[None]
         n_demos, nt, d = Y.shape
         config = MethodConfig(method=method, r=r, ns=ns, mf=mf, eta=eta, alpha=alpha,
-                              epsilon=epsilon, rule=rule, pibb_h=pibb_h, cov_rate=cov_rate)
+                              epsilon=epsilon, rule=rule, pibb_h=pibb_h, cov_rate=cov_rate,
+                              min_overlap=min_overlap)
         r0 = config.initial_r(d)
         if config.method == "pdr" and r0 > d * n_basis:
             raise ValueError(f"mf: expected M_f <= d*N_f = {d * n_basis}, got {r0}")
@@ -399,7 +403,10 @@ class Learner:
         self._pending = None
         info = {"update": self.epoch, "reward_mean": float(returns.mean()),
                 "reward_std": float(returns.std()), "latent_dim": self.latent_dim,
-                "eta": self.last_eta, "rollouts_used": self.rollouts_used}
+                "eta": self.last_eta, "rollouts_used": self.rollouts_used,
+                "omega_overlap": (self.last_overlap if np.isfinite(self.last_overlap)
+                                  else None),
+                "omega_updates_truncated": self.omega_updates_truncated}
         self.history.append(info)
         return info
 
@@ -447,10 +454,18 @@ class Learner:
         elif cfg.updates_omega:
             F_new = weighted_excitation(f, P)
             Omegas_old = self.Omegas
-            self.Omegas, _, self.F_co, _ = _mcmu.mcmu_step(
+            Omegas_new, _, self.F_co, _ = _mcmu.mcmu_step(
                 F_new, self.F_co, self.phi, self.latent_dim, alpha=cfg.alpha, eta=cfg.idr_eta)
-            Mp = _reprojection.reprojection_operator(Omegas_old, self.Omegas, g, self.phi,
-                                                     basis=self._reprojection_basis())
+            self.last_overlap = subspace_overlap(Omegas_old, Omegas_new)
+            self.Omegas = Omegas_new
+            if self.last_overlap >= cfg.min_overlap:
+                Mp = _reprojection.reprojection_operator(Omegas_old, self.Omegas, g, self.phi,
+                                                         basis=self._reprojection_basis())
+            else:  # safeguard (MethodConfig.min_overlap): truncated M^+
+                Mp = _reprojection.reprojection_operator_truncated(
+                    Omegas_old, self.Omegas, g, self.phi, basis=self._reprojection_basis(),
+                    min_sv=cfg.min_overlap)
+                self.omega_updates_truncated += 1
             mu, Sigma = Mp @ mu, Mp @ Sigma @ Mp.T  # Eqs. 16-17
             self._apply_to_buffer(Mp)
         self.mu_w = mu
@@ -482,6 +497,8 @@ class Learner:
             "rollouts": self.rollouts, "reuse": self.reuse, "noise_std": self.noise_std,
             "ridge": self.ridge, "sigma_f2": self.sigma_f2, "epoch": self.epoch,
             "rollouts_used": self.rollouts_used, "last_eta": self.last_eta,
+            "last_overlap": self.last_overlap,
+            "omega_updates_truncated": self.omega_updates_truncated,
             "history": self.history,
             "rng": self.rng.bit_generator.state,
             "rng_name": type(self.rng.bit_generator).__name__,
@@ -527,6 +544,8 @@ class Learner:
         learner.epoch = header["epoch"]
         learner.rollouts_used = header["rollouts_used"]
         learner.last_eta = header["last_eta"]
+        learner.last_overlap = header.get("last_overlap", float("nan"))
+        learner.omega_updates_truncated = header.get("omega_updates_truncated", 0)
         learner.history = header["history"]
         for i, meta in enumerate(header["buffer"]):
             learner._buffer.append({

@@ -52,6 +52,12 @@ class MethodConfig:
     cov_rate : float
         Learning rate beta of the covariance, ``Sigma_w <- beta Sigma_ML + (1 - beta) Sigma_w``
         (1 is the plain weighted ML update; see docs/decisions.md for why the default is lower).
+    min_overlap : float
+        Safeguard of the CMU/IDR/MCMU reprojection: when the new coordination subspace overlaps
+        the old one less than this (:func:`drdmp_core._cmu.subspace_overlap`, the smallest
+        principal cosine), mu_w and Sigma_w are carried over with the truncated operator
+        :func:`drdmp_core._reprojection.reprojection_operator_truncated` (cut-off
+        ``min_overlap``) instead of the exact M^+; 0 disables it. See docs/decisions.md.
     """
 
     method: str
@@ -64,6 +70,7 @@ class MethodConfig:
     rule: str = "reps"
     pibb_h: float = 10.0
     cov_rate: float = 0.3
+    min_overlap: float = 0.5
 
     def __post_init__(self) -> None:
         if self.method not in METHODS:
@@ -96,6 +103,10 @@ class MethodConfig:
         object.__setattr__(self, "pibb_h", check_positive("pibb_h", self.pibb_h))
         object.__setattr__(
             self, "cov_rate", check_probability("cov_rate", self.cov_rate, open_left=True))
+        mo = float(self.min_overlap)
+        if not 0.0 <= mo < 1.0:
+            raise ValueError(f"min_overlap: expected a value in [0, 1), got {self.min_overlap!r}")
+        object.__setattr__(self, "min_overlap", mo)
 
     @property
     def updates_omega(self) -> bool:

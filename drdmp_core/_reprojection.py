@@ -68,7 +68,7 @@ import scipy.linalg as sla
 from scipy.linalg import lapack
 
 from drdmp_core._mcmu import _check_omegas, _check_phi, interpolate_coordination
-from drdmp_core._validation import as_array
+from drdmp_core._validation import as_array, check_positive
 
 __all__ = [
     "PINV_RCOND",
@@ -81,6 +81,7 @@ __all__ = [
     "reproject_dense",
     "reproject_samples",
     "reprojection_basis",
+    "reprojection_operator_truncated",
 ]
 
 #: Relative singular-value cutoff for the numerical rank k of the basis matrix G.
@@ -453,6 +454,60 @@ def reprojection_operator(Omegas_hat, Omegas, g, phi=None, *, basis=None) -> np.
     if core is not None:
         return _mpinv_from_core(core[0][: r * basis.Nf], basis)
     return _pinv_explicit(_m_from_mq(_latent_mq(AtA, AtB), basis))
+
+
+def _sqrt_factor(A: np.ndarray) -> np.ndarray:
+    """L with L L^T = A for symmetric PSD A (Cholesky, or a symmetric square root if singular)."""
+    try:
+        return np.linalg.cholesky(A)
+    except np.linalg.LinAlgError:
+        w, V = np.linalg.eigh(A)
+        return V * np.sqrt(np.clip(w, 0.0, None))[None, :]
+
+
+def reprojection_operator_truncated(Omegas_hat, Omegas, g, phi=None, *, basis=None,
+                                    min_sv: float = 0.5) -> np.ndarray:
+    """M^+ of Eqs. 16-17 with the directions the old policy cannot represent cut off.
+
+    In the orthonormalised coordinates of the fast path (module docstring), the old and new
+    designs A~ (Nt d, r_hat k) and B~ (Nt d, r k) have Gram matrices A~^T A~ = L_A L_A^T and
+    B~^T B~ = L_B L_B^T, and M_Q = (A~^T A~)^-1 A~^T B~. The singular values of
+    W = L_A^-1 A~^T B~ L_B^-T are the cosines of the principal angles between the two spaces of
+    forcing terms. Keeping those at or above ``min_sv``,
+
+        M_Q^+ = L_B^-T W_k^+ L_A^T,   M^+ = (I kron R^-1) M_Q^+ (I kron R),
+
+    so a new latent direction almost orthogonal to everything the old parametrisation could
+    express (the old distribution carries no information about it) starts with zero mean and
+    zero covariance instead of the huge values of the exact M^+ (observed: 800 times the mean
+    norm when the PCA of Algorithm 1 swapped two nearly equal singular values). For r = r_hat
+    with nothing cut it equals :func:`reprojection_operator`.
+
+    Parameters
+    ----------
+    Omegas_hat, Omegas, g, phi, basis
+        As in :func:`reproject`.
+    min_sv : float
+        Cut-off on the principal cosines, in (0, 1].
+
+    Returns
+    -------
+    Mp : ndarray, shape (r Nf, r_hat Nf)
+    """
+    Omegas_hat, Omegas = _check_pair(Omegas_hat, Omegas)
+    min_sv = check_positive("min_sv", min_sv)
+    basis = _resolve_basis(g, phi, basis, Omegas_hat.shape[0])
+    AtA, AtB = _gram_blocks(Omegas_hat, Omegas, basis)
+    BtB = _kron_gram(np.einsum("sda,pdb->spab", Omegas, Omegas), basis.H)
+    L_A, L_B = _sqrt_factor(AtA), _sqrt_factor(BtB)
+    W = sla.solve_triangular(L_A, AtB, lower=True) if np.allclose(L_A, np.tril(L_A)) \
+        else np.linalg.pinv(L_A) @ AtB
+    W = np.linalg.lstsq(L_B, W.T, rcond=PINV_RCOND)[0].T  # W L_B^-T
+    U, S, Vt = np.linalg.svd(W, full_matrices=False)
+    keep = S >= min_sv
+    Wk_pinv = (Vt[keep].T / S[keep]) @ U[:, keep].T  # (r k, r_hat k)
+    MQ_pinv = np.linalg.lstsq(L_B.T, Wk_pinv, rcond=PINV_RCOND)[0] @ L_A.T
+    return _mpinv_from_core(MQ_pinv, basis)
 
 
 def reproject_samples(W_hat, M) -> np.ndarray:

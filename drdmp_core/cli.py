@@ -55,6 +55,16 @@ def _cmd_report(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_results(args: argparse.Namespace) -> int:
+    from drdmp_core._experiments import run_results
+
+    for summary in run_results(args.out, tasks=args.tasks, runs=args.runs, updates=args.updates,
+                               seed=args.seed, jobs=args.jobs, progress=not args.quiet):
+        print(f"{summary['task']}: {len(summary['results'])} variants in "
+              f"{summary['wall_s'] / 60:.1f} min -> {args.out}/{summary['task']}.md")
+    return 0
+
+
 def _positive_int(text: str) -> int:
     value = int(text)
     if value < 1:
@@ -96,6 +106,24 @@ def _register_core(sub: argparse._SubParsersAction) -> None:
     r.add_argument("--table", help="write the markdown table here (default: print it)")
     r.add_argument("--plot", help="write the learning-curve PNG here")
     r.set_defaults(func=_cmd_report)
+
+    s = sub.add_parser(
+        "results", help="rerun the benchmark sweeps and regenerate every table and figure",
+        description="Run every variant of the paper's Tables IV (planar) and V (circle) with the "
+                    "paper's settings, and write the JSON files, markdown reports with "
+                    "conclusions and PNG figures into --out (the committed results/ are this "
+                    "command's output).")
+    s.add_argument("--tasks", nargs="+", choices=["planar", "circle"],
+                   default=["planar", "circle"], help="tasks to sweep (default: both)")
+    s.add_argument("--out", default="results", help="output directory (default results)")
+    s.add_argument("--runs", type=_positive_int, default=None,
+                   help="runs per variant (default: the paper's)")
+    s.add_argument("--updates", type=_positive_int, default=None,
+                   help="updates per run (default: the paper's)")
+    s.add_argument("--seed", type=int, default=0, help="seed of the sweeps (default 0)")
+    s.add_argument("--jobs", type=_positive_int, default=2, help="worker processes (default 2)")
+    s.add_argument("--quiet", action="store_true", help="no progress bar")
+    s.set_defaults(func=_cmd_results)
 
     p = sub.add_parser(
         "demo",

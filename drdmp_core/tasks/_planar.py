@@ -4,20 +4,23 @@ Set-up (paper, Section IV-A.1):
 
 - d = 10 revolute joints in a plane, every link 1 m long;
 - initial motion: a minimum-jerk trajectory of every joint from q_j(0) = 0 to q_j(1) = 2 pi / d in
-  1 s, plus two Gaussian bumps per joint, A_a exp(-(t - c_a)^2 / d_a^2) with A_a ~ N(0, 1/(4d))
-  (variance 1/(4d)), which gives the demonstrations the initial distribution is fitted to;
+  1 s, plus two Gaussian bumps per joint, A_a exp(-(t - c_a)^2 / d_a^2) with A_a ~ N(0, 1/(4d)),
+  which gives the demonstrations the initial distribution is fitted to;
 - reward Eq. 27, r_t = -sum_v delta(t = t_v) (x_t - x_v)^T C_x (x_t - x_v) - u_t^T C_u u_t, the
   via-point error of the end effector plus an acceleration penalty weighing the first joints most
   (they move the whole arm).
 
 Choices the paper leaves open (documented here and in docs/benchmarks.md):
 
+- 1/(4d) is read as the standard deviation of A_a (0.025 rad for d = 10). Read as a variance
+  (standard deviation 0.16 rad) the bumps swamp the 0.63 rad motion and the demonstrations no
+  longer look like one task;
 - bumps centred at c = (0.3, 0.7) s with d_a = 0.1 s;
-- via-points x_1 = (7.5, 3.5) m at t = 0.3 s and x_2 = (-1.0, 4.5) m at t = 0.6 s. The mean
-  initial motion passes (8.09, 5.11) and (-2.80, 2.78) at those instants: it misses them by 1.7 m
-  and 2.5 m;
-- C_x = I_2 (m^-2); C_u = c_u dt diag(w_j) with w_j = (d + 1 - j) / d (joint 1 weighs 1, joint 10
-  weighs 0.1) and c_u = 0.025, which makes the acceleration term about 10 % of the initial cost;
+- via-points x_1 = (7.6, 4.5) m at t = 0.3 s and x_2 = (-2.0, 3.4) m at t = 0.6 s. The mean
+  initial (minimum-jerk) motion passes (8.00, 5.21) and (-2.80, 2.92) at those instants: it misses
+  them by 0.82 m and 0.93 m;
+- C_x = c_x I_2 with c_x = 100 m^-2; C_u = c_u dt diag(w_j) with w_j = (d + 1 - j) / d (joint 1
+  weighs 1, joint 10 weighs 0.1) and c_u = 0.025;
 - N_t = 100 samples over 1 s.
 """
 

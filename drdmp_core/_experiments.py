@@ -1,0 +1,327 @@
+"""``drdmp results``: the paper's benchmark sweeps, and every table and figure made from them.
+
+One call regenerates ``results/``: for each task the contract JSON of every variant
+(``results/<task>/<label>.json``), a markdown report with the Table IV/V-style table and plain-word
+conclusions computed from the numbers (``results/<task>.md``), learning curves with 95 % bands
+(``results/<task>_curves.png``, as the paper's Figs. 2(d) and 3(b)), the final reward against the
+latent dimension (``results/<task>_latent_dim.png``, as Fig. 4) and, for the planar arm, its initial
+and learned motion with the via-points (``results/planar_motion.png``, as Fig. 2(c)).
+
+All runs of a task go through one process pool, each seeded from ``--seed`` exactly as
+``drdmp bench`` seeds it, so a single variant rerun with ``drdmp bench`` gives the same curve.
+"""
+
+from __future__ import annotations
+
+import re
+import time
+from pathlib import Path
+
+import numpy as np
+from scipy import stats
+
+from drdmp_core._bench import BenchSpec, aggregate, run_many, run_once, write_json
+from drdmp_core._report import REPORT_UPDATES, markdown_table, neglog_cost, plot_curves
+
+
+def _variants(task: str) -> list[dict]:
+    """The method settings of a task's sweep (the paper's Tables IV and V)."""
+    if task == "planar":
+        rs = (10, 8, 5, 2, 1)
+        return ([{"method": "dmp"}]
+                + [{"method": "cmu", "r": r} for r in rs]
+                + [{"method": "cmu", "r": r, "ns": 2} for r in rs]
+                + [{"method": "idr"}, {"method": "idr", "ns": 2}])
+    if task == "circle":
+        rs = range(1, 8)
+        return ([{"method": "dmp"}]
+                + [{"method": "fixed", "r": r} for r in rs]
+                + [{"method": "cmu", "r": r} for r in rs]
+                + [{"method": "fixed", "r": r, "ns": 3} for r in rs]
+                + [{"method": "cmu", "r": r, "ns": 3} for r in rs]
+                + [{"method": "idr"}, {"method": "idr", "ns": 3}]
+                + [{"method": "em", "r": r} for r in range(1, 7)]
+                + [{"method": "pdr", "mf": mf} for mf in range(15, 91, 15)])
+    raise ValueError(f"task: expected 'planar' or 'circle', got {task!r}")
+
+
+SWEEP_TASKS = ("planar", "circle")
+
+#: Methods drawn in each task's learning-curve figure (a readable selection, as in the paper).
+CURVE_SELECTION = {
+    "planar": ("DMP", "DR-DMP_CMU(8)", "DR-DMP_CMU(2)", "DR-DMP_MCMU(2, 5)", "IDR-DMP_CMU",
+               "IDR-DMP_MCMU(2)"),
+    "circle": ("DMP", "DR-DMP0(3)", "DR-DMP_CMU(3)", "DR-DMP_MCMU(3, 3)", "IDR-DMP_CMU",
+               "IDR-DMP_MCMU(3)", "EM DR-DMP(3)", "pDR-DMP(45)"),
+}
+
+
+def slug(label: str) -> str:
+    """A file name for a method label: ``DR-DMP_MCMU(3, 5)`` -> ``dr-dmp_mcmu_3_5``."""
+    return re.sub(r"[^a-z0-9_.-]+", "_", label.lower()).strip("_")
+
+
+def sweep_specs(task: str, *, runs=None, updates=None, seed: int = 0) -> list[BenchSpec]:
+    """The :class:`BenchSpec` of every variant of a task's sweep."""
+    return [BenchSpec.make(task, runs=runs, updates=updates, seed=seed, **v)
+            for v in _variants(task)]
+
+
+def run_sweep(task: str, out_dir, *, runs=None, updates=None, seed: int = 0, jobs: int = 2,
+              progress: bool = True) -> dict:
+    """Run every variant of ``task`` and write the JSON files, report and figures.
+
+    Returns
+    -------
+    summary : dict
+        ``results`` (list of contract dicts), ``wall_s`` of the whole sweep, ``files`` written.
+    """
+    out_dir = Path(out_dir)
+    specs = sweep_specs(task, runs=runs, updates=updates, seed=seed)
+    args, owner = [], []
+    for i, spec in enumerate(specs):
+        for a in spec.run_args():
+            args.append(a)
+            owner.append(i)
+    t0 = time.perf_counter()
+    flat = run_many(args, jobs=jobs, progress=progress, desc=f"{task} sweep")
+    wall = time.perf_counter() - t0
+    results = []
+    files = []
+    for i, spec in enumerate(specs):
+        mine = [res for res, o in zip(flat, owner, strict=True) if o == i]
+        # the wall time of a variant inside a shared pool: its share of the CPU time
+        res = aggregate(spec, mine, sum(m["wall_s"] for m in mine) / max(jobs, 1), jobs)
+        results.append(res)
+        files.append(write_json(res, out_dir / task / f"{slug(res['label'])}.json"))
+    files += write_task_outputs(task, results, out_dir, sweep_wall_s=wall, jobs=jobs)
+    if task == "planar":
+        files.append(plot_planar_motion(results, out_dir / "planar_motion.png"))
+    return {"results": results, "wall_s": wall, "files": files}
+
+
+# ---------------------------------------------------------------------------------- analysis
+def _final_scores(d: dict, update: int | None = None) -> np.ndarray:
+    """-log10(-R) per run at ``update`` (default: the last), shape (runs,)."""
+    R = np.asarray(d["reward_per_run"], dtype=float)
+    return neglog_cost(R[:, d["updates"] if update is None else update])
+
+
+def compare_to_baseline(results: list[dict], baseline: str = "DMP", update: int | None = None
+                        ) -> list[dict]:
+    """Each method's mean -log10(-R) against the baseline's, with a Welch t-test.
+
+    Returns
+    -------
+    rows : list of dict
+        ``label``, ``mean``, ``ci95``, ``delta`` (mean minus the baseline's; +1 is a tenfold
+        smaller cost), ``p`` (two-sided Welch p-value; NaN with fewer than two runs),
+        sorted best first.
+    """
+    from drdmp_core._bench import ci95
+
+    base = next((d for d in results if d["label"] == baseline), None)
+    b = _final_scores(base, update) if base is not None else None
+    rows = []
+    for d in results:
+        v = _final_scores(d, update)
+        row = {"label": d["label"], "mean": float(v.mean()), "ci95": float(ci95(v)),
+               "delta": float("nan"), "p": float("nan"),
+               "latent_dim": float(d["curve"][update if update is not None else -1]
+                                   ["latent_dim_mean"])}
+        if b is not None:
+            row["delta"] = float(v.mean() - b.mean())
+            if len(v) > 1 and len(b) > 1 and d is not base:
+                row["p"] = float(stats.ttest_ind(v, b, equal_var=False).pvalue)
+        rows.append(row)
+    return sorted(rows, key=lambda r: -r["mean"])
+
+
+def conclusions(results: list[dict], baseline: str = "DMP") -> str:
+    """Plain-word conclusions of a sweep, computed from its numbers (markdown)."""
+    U = min(d["updates"] for d in results)
+    early = max([u for u in REPORT_UPDATES if u <= U // 4] or [min(U, 1)])
+    final = compare_to_baseline(results, baseline, U)
+    at_early = {r["label"]: r for r in compare_to_baseline(results, baseline, early)}
+    base = next((r for r in final if r["label"] == baseline), None)
+    lines = []
+    best = final[0]
+    lines.append(
+        f"- After {U} updates the best method is **{best['label']}** with -log10(-R) = "
+        f"{best['mean']:.3f} ± {best['ci95']:.3f}"
+        + (f", {best['delta']:+.3f} against the standard DMP ({base['mean']:.3f} ± "
+           f"{base['ci95']:.3f}), i.e. a cost {10 ** best['delta']:.2f} times smaller."
+           if base is not None and best is not base else "."))
+    if base is None:
+        return "\n".join(lines) + "\n"
+    better = [r for r in final if r is not base and r["delta"] > 0 and r["p"] < 0.05]
+    worse = [r for r in final if r is not base and r["delta"] < 0 and r["p"] < 0.05]
+    tied = [r for r in final if r is not base and r not in better and r not in worse]
+
+    def names(rows):
+        return ", ".join(f"{r['label']} ({r['delta']:+.3f})" for r in rows) or "none"
+
+    lines.append(f"- Significantly better than the standard DMP at update {U} (Welch t-test, "
+                 f"p < 0.05; difference in -log10(-R)): {names(better)}.")
+    lines.append(f"- Not significantly different from the standard DMP: {names(tied)}.")
+    lines.append(f"- Significantly **worse** than the standard DMP (reduced methods that do not "
+                 f"beat it): {names(worse)}.")
+    eb = at_early.get(baseline)
+    if eb is not None:
+        fast = sorted((r for r in at_early.values() if r["label"] != baseline),
+                      key=lambda r: -r["mean"])[:3]
+        lines.append(
+            f"- Learning speed: at update {early} the standard DMP is at {eb['mean']:.3f}; the "
+            f"fastest are " + ", ".join(f"{r['label']} ({r['mean']:.3f})" for r in fast) + ".")
+    idr = [d for d in results if d["method"] == "idr"]
+    for d in idr:
+        L = np.asarray(d["latent_dim_per_run"], dtype=float)
+        lines.append(f"- {d['label']} reduced r from {L[:, 0].mean():.0f} to "
+                     f"{L[:, -1].mean():.1f} on average (range {L[:, -1].min():.0f}-"
+                     f"{L[:, -1].max():.0f} over runs).")
+    return "\n".join(lines) + "\n"
+
+
+def write_task_outputs(task: str, results: list[dict], out_dir, *, sweep_wall_s: float,
+                       jobs: int) -> list[Path]:
+    """The markdown report and the figures of one task's sweep."""
+    out_dir = Path(out_dir)
+    files = []
+    runs, U = results[0]["runs"], results[0]["updates"]
+    text = [f"# {task}: {len(results)} variants x {runs} runs x {U} updates\n",
+            "Generated by `drdmp results`; do not edit by hand. Values are -log10(-R) (higher "
+            "is better; +1 is a tenfold smaller cost), mean ± 95 % confidence half-width over "
+            "runs (Student t), at the given policy update; `final r` is the mean latent "
+            "dimension at the end.\n",
+            f"Sweep wall time: {sweep_wall_s / 60:.1f} min with {jobs} worker processes.\n",
+            "## Conclusions\n", conclusions(results), "\n## Table\n", markdown_table(results)]
+    md = out_dir / f"{task}.md"
+    md.parent.mkdir(parents=True, exist_ok=True)
+    md.write_text("\n".join(text))
+    files.append(md)
+    sel = [d for lab in CURVE_SELECTION.get(task, ()) for d in results if d["label"] == lab]
+    files.append(plot_curves(sel or results, out_dir / f"{task}_curves.png",
+                             title=f"{task}: learning curves, mean and 95 % band over {runs} runs"))
+    files.append(plot_latent_dim(results, out_dir / f"{task}_latent_dim.png"))
+    return files
+
+
+# ------------------------------------------------------------------------------------ figures
+def _family(d: dict) -> str:
+    m, ns = d["method"], d["ns"]
+    if m == "fixed":
+        return "DR-DMP0" + (f"({ns}, r)" if ns > 1 else "(r)")
+    if m == "cmu":
+        return ("DR-DMP_MCMU" + f"({ns}, r)") if ns > 1 else "DR-DMP_CMU(r)"
+    if m == "em":
+        return "EM DR-DMP(r)"
+    if m == "pdr":
+        return "pDR-DMP(Mf), at r = Mf / N_f"
+    return d["label"]
+
+
+def plot_latent_dim(results: list[dict], path) -> Path:
+    """Final reward against the (final) latent dimension per method family (the paper's Fig. 4).
+
+    Fixed-r families are lines over r; IDR and the standard DMP are single points at their final
+    mean r; pDR-DMP(Mf) is drawn at r = Mf / N_f, the latent dimension with the same number of
+    parameters.
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fams: dict[str, list[tuple[float, float, float]]] = {}
+    for d in results:
+        v = _final_scores(d)
+        from drdmp_core._bench import ci95
+
+        if d["method"] == "pdr":
+            x = d["mf"] / d["settings"]["n_basis"]
+        else:
+            x = d["curve"][-1]["latent_dim_mean"]
+        fams.setdefault(_family(d), []).append((x, float(v.mean()), float(ci95(v))))
+    fig, ax = plt.subplots(figsize=(7.5, 4.5), dpi=120)
+    for name, pts in fams.items():
+        pts.sort()
+        x, m, h = (np.array(c) for c in zip(*pts, strict=True))
+        style = "o-" if len(pts) > 1 else "s"
+        ax.errorbar(x, m, yerr=h, fmt=style, capsize=3, lw=1.2, ms=5, label=name)
+    ax.set_xlabel("latent dimension r (final mean)")
+    ax.set_ylabel(f"-log10(-R) after {results[0]['updates']} updates")
+    ax.set_title(f"{results[0]['task']}: final reward vs latent dimension (95 % CI)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=7, ncol=2)
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def plot_planar_motion(results: list[dict], path, labels=("DMP", "IDR-DMP_MCMU(2)")) -> Path:
+    """The planar arm's initial and learned mean motion with the via-points (the paper's Fig. 2(c)).
+
+    The learned motions are recomputed from run 0 of each variant (same seed as in the sweep).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drdmp_core.tasks import PlanarViaPointTask
+    from drdmp_core.tasks._planar import planar_forward_kinematics
+
+    task = PlanarViaPointTask()
+    chosen = [d for lab in labels for d in results if d["label"] == lab]
+    fig, axes = plt.subplots(1, len(chosen) + 1, figsize=(4.2 * (len(chosen) + 1), 4.4), dpi=110,
+                             sharex=True, sharey=True)
+    policies = []
+    for d in chosen:
+        spec = BenchSpec.make("planar", d["method"], r=d["r"], ns=d["ns"], mf=d["mf"],
+                              runs=1, updates=d["updates"], rollouts=d["rollouts"],
+                              reuse=d["reuse"], seed=d["seed"])
+        res = run_once(*spec.run_args()[0], keep_policy=True)
+        policies.append((d["label"], res))
+    panels = [("initial (mean of the fitted demonstrations)", policies[0][1]["initial_mean_y"])]
+    panels += [(f"learned: {lab}, {d['updates']} updates", res["final_mean_y"])
+               for (lab, res), d in zip(policies, chosen, strict=True)]
+    for ax, (title, y) in zip(np.atleast_1d(axes), panels, strict=True):
+        for k in np.linspace(0, task.n_steps - 1, 8).astype(int):
+            joints = np.concatenate(
+                [[[0.0, 0.0]], [planar_forward_kinematics(y[k, :j], task.links[:j])
+                                for j in range(1, task.n_dims + 1)]])
+            ax.plot(joints[:, 0], joints[:, 1], "-", color=plt.cm.viridis(k / task.n_steps),
+                    lw=1, marker=".", ms=3)
+        ee = task.end_effector(y)
+        ax.plot(ee[:, 0], ee[:, 1], "k--", lw=1, label="end-effector path")
+        vp = np.asarray(task.via_points)
+        ax.plot(vp[:, 0], vp[:, 1], "r*", ms=12, label="via-points")
+        for idx in task.via_indices:
+            ax.plot(*ee[idx], "ro", mfc="none", ms=8)
+        err = [np.linalg.norm(ee[idx] - np.asarray(xv))
+               for idx, xv in zip(task.via_indices, task.via_points, strict=True)]
+        ax.set_title(f"{title}\nvia-point errors " + ", ".join(f"{e:.3f} m" for e in err),
+                     fontsize=9)
+        ax.set_aspect("equal")
+        ax.grid(alpha=0.3)
+    np.atleast_1d(axes)[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle("planar 10-DoF arm: 8 snapshots (dark = early), circles = position at via times")
+    fig.tight_layout()
+    path = Path(path)
+    fig.savefig(path)
+    plt.close(fig)
+    return path
+
+
+def run_results(out_dir="results", *, tasks=SWEEP_TASKS, runs=None, updates=None, seed: int = 0,
+                jobs: int = 2, progress: bool = True) -> list[dict]:
+    """Regenerate ``out_dir`` for every task in ``tasks``; returns one summary per task."""
+    out = []
+    for task in tasks:
+        summary = run_sweep(task, out_dir, runs=runs, updates=updates, seed=seed, jobs=jobs,
+                            progress=progress)
+        summary["task"] = task
+        out.append(summary)
+    return out
