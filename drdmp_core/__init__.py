@@ -87,3 +87,20 @@ __all__ = [
     "weighted_ml",
     "weights_kl",
 ]
+
+# The vision reward imports OpenCV; it is re-exported lazily so that `import drdmp_core` stays
+# light (drdmp_core._vision, Eqs. 29-30).
+_VISION = ("VisionParams", "VisionReward", "VisionWarning", "acceleration_cost",
+           "default_vision_config_path", "depth_from_16uc1", "folding_reward",
+           "load_vision_params", "segment_garment", "vision_reward")
+__all__ += list(_VISION)
+
+
+def __getattr__(name: str):
+    if name in _VISION:
+        import importlib
+
+        value = getattr(importlib.import_module("drdmp_core._vision"), name)
+        globals()[name] = value
+        return value
+    raise AttributeError(f"module 'drdmp_core' has no attribute {name!r}")

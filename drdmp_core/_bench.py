@@ -43,6 +43,11 @@ DEFAULTS = {
                            noise_std=0.1, n_demos=20),
     "circle": TaskDefaults(runs=10, updates=200, rollouts=20, reuse=4, n_basis=15,
                            noise_std=0.1, n_demos=20),
+    # Experiment 3: 3 runs x 15 updates x 12 rollouts, reusing the previous 12 rollouts; one
+    # scripted demonstration; no noise on the Cartesian accelerations (the exploration is in
+    # the weights, as on the real robots)
+    "cloth": TaskDefaults(runs=3, updates=15, rollouts=12, reuse=1, n_basis=20,
+                          noise_std=0.0, n_demos=1),
 }
 
 
@@ -56,6 +61,10 @@ def make_task(name: str):
         from drdmp_core.tasks import CircleTask
 
         return CircleTask()
+    if name == "cloth":
+        from drdmp_core.tasks import ClothFoldTask
+
+        return ClothFoldTask()
     raise ValueError(f"task: expected one of {', '.join(DEFAULTS)}, got {name!r}")
 
 
@@ -80,20 +89,24 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
     task = make_task(task_name)
     rng = np.random.default_rng(seed)
     demos = task.demonstrations(n_demos, rng)
+    options = task.learner_options(n_basis) if hasattr(task, "learner_options") else {}
     learner = Learner.from_demonstrations(
         demos, rollouts=rollouts, reuse=reuse, seed=seed + 1, n_basis=n_basis,
-        duration=task.duration, noise_std=noise_std, **config)
+        duration=task.duration, noise_std=noise_std, **options, **config)
+    # stochastic tasks (the garment's initial state, camera noise) draw from their own stream
+    task_rng = np.random.default_rng([seed, 2]) if getattr(task, "stochastic", False) else None
+    kw = {"rng": task_rng} if task_rng is not None else {}
     initial_y = learner.mean_trajectory().y[0] if keep_policy else None
     rewards, dims = [], []
     for u in range(updates + 1):
         batch = learner.ask()
-        r = task.rewards(batch.y, batch.ydd)
+        r = task.rewards(batch.y, batch.ydd, **kw)
         rewards.append(float(r.sum(axis=1).mean()))
         dims.append(learner.latent_dim)
         if u < updates:
             learner.tell(r)
     mean = learner.mean_trajectory()
-    final = float(task.rewards(mean.y, mean.ydd).sum())
+    final = float(task.rewards(mean.y, mean.ydd, **kw).sum())
     out = {"reward": rewards, "latent_dim": dims, "seed": seed,
            "final_mean_reward": final, "wall_s": time.perf_counter() - t0}
     if keep_policy:

@@ -80,7 +80,8 @@ def _register_core(sub: argparse._SubParsersAction) -> None:
         description="Seeded learning runs of one DR-DMP variant on one of the paper's tasks, "
                     "in parallel over processes. Defaults of --runs/--updates/--rollouts/--reuse "
                     "are the paper's settings for the task.")
-    b.add_argument("task", choices=["planar", "circle"], help="the task (paper Section IV)")
+    b.add_argument("task", choices=["planar", "circle", "cloth"],
+                   help="the task (paper Section IV; cloth = Experiment 3 in simulation)")
     b.add_argument("--method", required=True, choices=METHODS,
                    help="dmp: standard DMP; fixed: DR-DMP0; cmu: DR-DMP_CMU/MCMU; idr: IDR-DMP; "
                         "em: EM DR-DMP; pdr: pDR-DMP")

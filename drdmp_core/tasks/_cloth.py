@@ -1,0 +1,400 @@
+"""Experiment 3 of the paper (Section IV-C) in simulation: two WAMs folding a polo shirt.
+
+One rollout runs the whole chain of the real set-up, in drdmp_core and without ROS:
+
+1. the 12-D Cartesian DMP trajectory y (Nt, 12) (per arm the gripper position xyz and 3
+   orientation values) becomes two gripper pose trajectories;
+2. damped-least-squares IK turns them into a joint trajectory (warm-started along it);
+3. a computed-torque controller tracks it on the Pinocchio dynamics of both arms at 500 Hz;
+4. the garment, hanging from the grippers with a seeded perturbation, follows the simulated
+   grippers, is released at the end and settles on the table;
+5. the rooftop RGB-D camera renders colour and depth (Kinect-like noise);
+6. the reward of Eq. 29: R = -(R_acc + R_color + R_depth), R_color (Eq. 30) and R_depth from the
+   images (drdmp_core._vision), R_acc from the commanded joint accelerations.
+
+Orientation values are the rotation vector of the gripper orientation relative to the nominal
+"pointing down" orientation R_down (gripper z = -world z, gripper x = -world x): the rotation
+vector of R_down itself has norm pi, where the logarithm jumps, so the DMP would see
+discontinuities; relative to R_down the demonstrated values stay near zero.
+
+The demonstration is scripted (we have no kinesthetic recording): the grippers hold the garment
+by its shoulders, lower it onto the table while drawing back so that its lower half lies flat,
+then carry the shoulders forward over it and put them down on the hem: a fold in half, whose
+result is a 0.5 m x 0.35 m rectangle. The script is deliberately faulty, as the paper's initial
+attempt was: the right arm lags, the forward carry falls short, and the grippers end too high
+and rotated, so the garment ends up skewed, partly unfolded and wrinkled. The faults are
+parameters of :class:`FoldScript` (see docs/cloth_task.md).
+"""
+
+from __future__ import annotations
+
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+import numpy as np
+
+from drdmp_core._validation import as_array, check_int, check_positive
+
+#: The nominal gripper orientation: z down, x towards the robots (rotation by pi about world y).
+R_DOWN = np.diag([-1.0, 1.0, -1.0])
+
+
+def _min_jerk(s: np.ndarray) -> np.ndarray:
+    s = np.clip(s, 0.0, 1.0)
+    return 10 * s**3 - 15 * s**4 + 6 * s**5
+
+
+def waypoint_path(times, points, t) -> np.ndarray:
+    """Minimum-jerk blend between successive waypoints (zero velocity at every waypoint).
+
+    Parameters
+    ----------
+    times : array_like, shape (P,)
+        Increasing waypoint times (s).
+    points : array_like, shape (P, m)
+        Waypoint values.
+    t : array_like, shape (Nt,)
+        Query times.
+
+    Returns
+    -------
+    y : ndarray, shape (Nt, m)
+    """
+    times = as_array("times", times, shape=(None,), names=("P",))
+    points = as_array("points", points, shape=(times.size, None), names=("P", "m"))
+    t = as_array("t", t, shape=(None,), names=("Nt",))
+    if np.any(np.diff(times) <= 0):
+        raise ValueError(f"times: expected strictly increasing values, got {times.tolist()}")
+    y = np.repeat(points[:1], t.size, axis=0)
+    for i in range(times.size - 1):
+        s = _min_jerk((t - times[i]) / (times[i + 1] - times[i]))
+        y = y + s[:, None] * (points[i + 1] - points[i])[None, :]
+    return y
+
+
+@dataclass(frozen=True)
+class FoldScript:
+    """The scripted folding demonstration and its deliberate faults.
+
+    Positions are of the left gripper in the world frame (m); the right one mirrors it in y.
+    ``lag`` delays the right arm (s); ``carry_short`` shortens its forward carry (m);
+    ``end_height`` is how high the grippers end above the table (m); ``end_yaw`` rotates both
+    grippers about the vertical at the end (rad).
+    """
+
+    y_half: float = 0.25
+    start: tuple[float, float, float] = (0.15, 0.25, 0.72)
+    laid: tuple[float, float, float] = (-0.17, 0.25, 0.36)
+    fold: tuple[float, float, float] = (0.17, 0.25, 0.03)
+    t_laid: float = 1.8
+    t_fold: float = 3.6
+    lag: float = 0.25
+    carry_short: float = 0.09
+    end_height: float = 0.06
+    end_yaw: float = 0.25
+
+
+@dataclass(frozen=True)
+class ClothTaskConfig:
+    """Settings of the simulated folding task (defaults: the values used in results/)."""
+
+    duration: float = 4.0
+    n_steps: int = 100
+    settle_time: float = 1.0
+    camera_noise: bool = True
+    acc_weight: float = 1.5e-3
+    cloth_dt: float = 0.02
+    script: FoldScript = field(default_factory=FoldScript)
+
+    def __post_init__(self) -> None:
+        check_positive("duration", self.duration)
+        check_int("n_steps", self.n_steps, minimum=10)
+        check_positive("settle_time", self.settle_time, allow_zero=True)
+        check_positive("acc_weight", self.acc_weight, allow_zero=True)
+        check_positive("cloth_dt", self.cloth_dt)
+
+
+@dataclass
+class ClothRolloutResult:
+    """Everything one simulated rollout produced.
+
+    Attributes
+    ----------
+    reward : float
+        R of Eq. 29 (negative cost).
+    R_acc, R_color, R_depth : float
+        Its terms.
+    r_t : ndarray, shape (Nt,)
+        Per-timestep rewards: the acceleration cost at every step, the vision cost at the last.
+    q_ref : ndarray, shape (Nt, 14)
+        IK joint trajectory (the command).
+    q : ndarray, shape (Ns, 14)
+        Tracked joint trajectory at the control rate.
+    ik_residual : float
+        Largest IK residual along the trajectory (m and rad mixed, as IKResult.residual).
+    tracking_error : float
+        Largest joint tracking error (rad).
+    rgb : ndarray, shape (H, W, 3), uint8
+    depth : ndarray, shape (H, W), float32
+    cloth_x : ndarray, shape (N, 3)
+        Final particle positions.
+    vision : VisionReward
+    timings : dict
+        Seconds per stage: dmp (0 here), ik, tracking, cloth, render, reward.
+    """
+
+    reward: float
+    R_acc: float
+    R_color: float
+    R_depth: float
+    r_t: np.ndarray
+    q_ref: np.ndarray
+    q: np.ndarray
+    ik_residual: float
+    tracking_error: float
+    rgb: np.ndarray
+    depth: np.ndarray
+    cloth_x: np.ndarray
+    vision: object
+    timings: dict
+
+
+class ClothFoldTask:
+    """The simulated dual-arm folding task of Experiment 3 (module docstring).
+
+    Parameters
+    ----------
+    config : ClothTaskConfig, optional
+    scene_path, cloth_path, camera_path, vision_path : path-like, optional
+        YAML files of the scene, garment, camera and vision reward (defaults: config/).
+    """
+
+    name = "cloth"
+    stochastic = True
+
+    def __init__(self, config: ClothTaskConfig | None = None, *, scene_path=None, cloth_path=None,
+                 camera_path=None, vision_path=None):
+        from drdmp_core._vision import load_vision_params
+        from drdmp_core.sim._camera import PinholeCamera, load_camera_params
+        from drdmp_core.sim._cloth import load_cloth_params
+        from drdmp_core.sim._scene import DualArmScene
+
+        self.config = config or ClothTaskConfig()
+        self.scene = DualArmScene.from_yaml(scene_path)
+        self.cloth_params = load_cloth_params(cloth_path)
+        self.camera = PinholeCamera(load_camera_params(camera_path))
+        self.vision_params = load_vision_params(vision_path)
+        self.table = (self.scene.table.size_x, self.scene.table.size_y)
+        self._q_start = None
+
+    # ------------------------------------------------------------------ geometry
+    @property
+    def duration(self) -> float:
+        return self.config.duration
+
+    @property
+    def n_steps(self) -> int:
+        return self.config.n_steps
+
+    @property
+    def t(self) -> np.ndarray:
+        """DMP sample times, shape (Nt,)."""
+        return np.linspace(0.0, self.duration, self.n_steps)
+
+    @property
+    def dt(self) -> float:
+        return self.duration / (self.n_steps - 1)
+
+    def poses(self, y) -> np.ndarray:
+        """Gripper poses of a 12-D trajectory.
+
+        Parameters
+        ----------
+        y : array_like, shape (Nt, 12)
+            ``[p_l (3), r_l (3), p_r (3), r_r (3)]``: positions (m) and rotation vectors relative
+            to :data:`R_DOWN`.
+
+        Returns
+        -------
+        T : ndarray, shape (Nt, 2, 4, 4)
+        """
+        from drdmp_core.sim._ik import pose_from_xyz_rotvec
+
+        y = as_array("y", y, shape=(None, 12), names=("Nt", 12))
+        T = pose_from_xyz_rotvec(y.reshape(-1, 2, 6)[..., :3], y.reshape(-1, 2, 6)[..., 3:])
+        T[..., :3, :3] = R_DOWN @ T[..., :3, :3]
+        return T
+
+    def demonstration(self) -> np.ndarray:
+        """The scripted, deliberately faulty folding motion (module docstring).
+
+        Returns
+        -------
+        y : ndarray, shape (Nt, 12)
+        """
+        s = self.config.script
+        t = self.t
+        T = self.duration
+        out = np.zeros((t.size, 12))
+        for arm, sign in ((0, 1.0), (1, -1.0)):
+            lag = s.lag if arm == 1 else 0.0
+            short = s.carry_short if arm == 1 else 0.0
+            mirror = np.array([1.0, sign, 1.0])
+            fold = np.array(s.fold) * mirror
+            fold[0] -= short
+            fold[2] = s.end_height
+            pts = np.array([np.array(s.start) * mirror, np.array(s.laid) * mirror, fold, fold])
+            times = np.array([0.0, s.t_laid + lag, min(s.t_fold + lag, T - 0.05), T])
+            pos = waypoint_path(times, pts, t)
+            yaw = waypoint_path([0.0, s.t_laid, T], [[0.0], [0.0], [sign * s.end_yaw]], t)[:, 0]
+            out[:, 6 * arm: 6 * arm + 3] = pos
+            # rotation about world z, expressed relative to R_DOWN (whose z is -world z)
+            out[:, 6 * arm + 5] = -yaw
+        return out
+
+    def demonstrations(self, n: int, rng: np.random.Generator) -> np.ndarray:
+        """The single scripted demonstration (``n`` must be 1; ``rng`` is unused), (1, Nt, 12)."""
+        check_int("n", n, minimum=1, maximum=1)
+        return self.demonstration()[None]
+
+    # ------------------------------------------------------------------ one rollout
+    def start_configuration(self) -> np.ndarray:
+        """IK solution of the demonstration's first pose from the home configuration, (14,)."""
+        if self._q_start is None:
+            from drdmp_core.sim._ik import ik_trajectory
+
+            T0 = self.poses(self.demonstration()[:1])
+            self._q_start = ik_trajectory(self.scene, T0, self.scene.home_q).q[0]
+        return self._q_start
+
+    def rollout(self, y, rng: np.random.Generator, *, keep_images: bool = True
+                ) -> ClothRolloutResult:
+        """Simulate one rollout of the Cartesian trajectory ``y`` (module docstring).
+
+        Parameters
+        ----------
+        y : array_like, shape (Nt, 12)
+        rng : numpy.random.Generator
+            Source of the garment's initial perturbation and of the camera noise.
+
+        Returns
+        -------
+        result : ClothRolloutResult
+        """
+        from drdmp_core._vision import vision_reward
+        from drdmp_core.sim._cloth import Cloth
+        from drdmp_core.sim._ik import ik_trajectory
+        from drdmp_core.sim._tracking import track
+
+        y = as_array("y", y, shape=(self.n_steps, 12), names=("Nt", 12))
+        cfg = self.config
+        timings = {"dmp": 0.0}
+        t0 = time.perf_counter()
+        ik = ik_trajectory(self.scene, self.poses(y), self.start_configuration())
+        t1 = time.perf_counter()
+        tr = track(self.scene, ik.q, self.dt, ik.q[0])
+        t2 = time.perf_counter()
+        step = max(1, round(cfg.cloth_dt / tr.dt))
+        G = self.scene.gripper_poses(tr.q[::step])[:, :, :3, 3]  # (T, 2, 3)
+        cloth = Cloth.hanging(self.cloth_params, G[0, 0], G[0, 1], rng, table=self.table)
+        cloth.simulate(G, tr.dt * step, release_at_end=True, settle_time=cfg.settle_time)
+        t3 = time.perf_counter()
+        rgb, depth = self.camera.render(cloth.x, cloth.triangles, table=self.table, rng=rng,
+                                        noise=cfg.camera_noise)
+        t4 = time.perf_counter()
+        vis = vision_reward(rgb, depth, self.camera.K, self.vision_params)
+        qdd = np.gradient(np.gradient(ik.q, self.dt, axis=0), self.dt, axis=0)
+        acc_t = cfg.acc_weight * (qdd**2).sum(axis=1) * self.dt  # (Nt,)
+        r_t = -acc_t
+        r_t[-1] -= vis.R_color + vis.R_depth
+        t5 = time.perf_counter()
+        timings.update(ik=t1 - t0, tracking=t2 - t1, cloth=t3 - t2, render=t4 - t3,
+                       reward=t5 - t4)
+        return ClothRolloutResult(
+            reward=float(r_t.sum()), R_acc=float(acc_t.sum()), R_color=float(vis.R_color),
+            R_depth=float(vis.R_depth), r_t=r_t, q_ref=ik.q, q=tr.q,
+            ik_residual=float(ik.residual.max()), tracking_error=float(tr.error_max.max()),
+            rgb=rgb if keep_images else None, depth=depth if keep_images else None,
+            cloth_x=cloth.x.copy(), vision=vis, timings=timings)
+
+    def rewards(self, y, ydd=None, *, rng: np.random.Generator | None = None,
+                results: list | None = None) -> np.ndarray:
+        """Per-timestep rewards of K rollouts (for :meth:`Learner.tell`).
+
+        Parameters
+        ----------
+        y : array_like, shape (K, Nt, 12)
+        ydd : ignored (the acceleration cost is on the joints, after IK)
+        rng : numpy.random.Generator, optional
+            Garment perturbations and camera noise (default: seeded 0).
+        results : list, optional
+            If given, the :class:`ClothRolloutResult` of every rollout is appended to it.
+
+        Returns
+        -------
+        r : ndarray, shape (K, Nt)
+        """
+        y = as_array("y", y, shape=(None, self.n_steps, 12), names=("K", "Nt", 12))
+        rng = np.random.default_rng(0) if rng is None else rng
+        out = np.empty(y.shape[:2])
+        for k in range(y.shape[0]):
+            res = self.rollout(y[k], rng, keep_images=results is not None)
+            out[k] = res.r_t
+            if results is not None:
+                results.append(res)
+        return out
+
+    def learner_options(self, n_basis: int) -> dict:
+        """Extra keywords of :meth:`Learner.from_demonstrations` for this task (Sigma_w)."""
+        from drdmp_core._dmp import DMP
+
+        dmp = DMP(n_dims=12, n_basis=n_basis, n_steps=self.n_steps, duration=self.duration)
+        return {"Sigma_w": self.initial_covariance(dmp)}
+
+    def initial_covariance(self, dmp, position_std: float = 0.02, orientation_std: float = 0.05
+                           ) -> np.ndarray:
+        """Sigma_w (d N_f, d N_f) for the single demonstration: independent weights per DoF.
+
+        Each DoF's weight variance is set so that the RMS over time of the position standard
+        deviation its weights cause is ``position_std`` (m) or ``orientation_std`` (rad).
+        """
+        Ry, _, _ = dmp.basis_response(dmp.basis)  # (Nt, Nf): response to each basis weight
+        per_weight = np.sqrt(np.mean((Ry**2).sum(axis=1)))
+        std = np.tile(np.r_[np.full(3, position_std), np.full(3, orientation_std)], 2)
+        s = std / per_weight
+        return np.kron(np.diag(s**2), np.eye(dmp.n_basis))
+
+
+def save_images(result: ClothRolloutResult, stem) -> list[Path]:
+    """Write a rollout's colour (PNG, RGB) and depth (16-bit PNG in mm, and a false-colour PNG)."""
+    import cv2
+
+    stem = Path(stem)
+    stem.parent.mkdir(parents=True, exist_ok=True)
+    colour = stem.with_name(stem.name + "_color.png")
+    cv2.imwrite(str(colour), cv2.cvtColor(result.rgb, cv2.COLOR_RGB2BGR))
+    d = result.depth
+    valid = d > 0
+    depth_mm = stem.with_name(stem.name + "_depth_mm.png")
+    cv2.imwrite(str(depth_mm), np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16))
+    vis = np.zeros(d.shape, np.uint8)
+    if valid.any():
+        # scale between the nearest garment points and just beyond the table (the floor, which
+        # is farther, saturates), so that folds and wrinkles are visible
+        lo, hi = np.percentile(d[valid], 0.5), np.median(d[valid]) + 0.005
+        vis[valid] = np.clip(255 * (hi - d[valid]) / max(hi - lo, 1e-6), 0, 255).astype(np.uint8)
+    depth_png = stem.with_name(stem.name + "_depth.png")
+    cv2.imwrite(str(depth_png), cv2.applyColorMap(vis, cv2.COLORMAP_VIRIDIS))
+    return [colour, depth_mm, depth_png]
+
+
+__all__ = [
+    "R_DOWN",
+    "ClothFoldTask",
+    "ClothRolloutResult",
+    "ClothTaskConfig",
+    "FoldScript",
+    "save_images",
+    "waypoint_path",
+]
