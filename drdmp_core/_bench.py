@@ -74,7 +74,8 @@ def run_seed(seed: int, run: int) -> int:
 
 
 def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: int, seed: int,
-             n_basis: int, noise_std: float, n_demos: int, keep_policy: bool = False) -> dict:
+             n_basis: int, noise_std: float, n_demos: int, keep_policy: bool = False,
+             image_dir: str | None = None) -> dict:
     """One learning run; returns its per-update mean returns and latent dimensions.
 
     Returns
@@ -83,7 +84,12 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
         ``reward`` (U+1,) mean return of the rollouts of the policy after u updates,
         ``latent_dim`` (U+1,), ``seed``, ``wall_s``, ``final_mean_reward`` (return of the final
         mean policy without exploration); with ``keep_policy`` also ``initial_mean_y`` and
-        ``final_mean_y`` (Nt, d), the mean policy's trajectory before and after learning.
+        ``final_mean_y`` (Nt, d), the mean policy's trajectory before and after learning, and
+        ``omegas`` (Ns, d, r), the final coordination matrices. ``reward_std`` (U+1,) is the
+        spread of the returns within each update's rollouts.
+
+    With ``image_dir`` (tasks with camera images only: cloth) the colour and depth images of
+    the best and worst rollout of every epoch are written there as PNG.
     """
     t0 = time.perf_counter()
     task = make_task(task_name)
@@ -97,21 +103,32 @@ def run_once(task_name: str, config: dict, updates: int, rollouts: int, reuse: i
     task_rng = np.random.default_rng([seed, 2]) if getattr(task, "stochastic", False) else None
     kw = {"rng": task_rng} if task_rng is not None else {}
     initial_y = learner.mean_trajectory().y[0] if keep_policy else None
-    rewards, dims = [], []
+    rewards, spread, dims = [], [], []
     for u in range(updates + 1):
         batch = learner.ask()
-        r = task.rewards(batch.y, batch.ydd, **kw)
-        rewards.append(float(r.sum(axis=1).mean()))
+        details: list | None = [] if image_dir is not None else None
+        extra = {"results": details} if details is not None else {}
+        r = task.rewards(batch.y, batch.ydd, **kw, **extra)
+        R = r.sum(axis=1)
+        rewards.append(float(R.mean()))
+        spread.append(float(R.std()))
         dims.append(learner.latent_dim)
+        if details:
+            from drdmp_core.tasks._cloth import save_images
+
+            for tag, k in (("best", int(np.argmax(R))), ("worst", int(np.argmin(R)))):
+                save_images(details[k], Path(image_dir) / f"epoch{u:02d}_{tag}",
+                            depth_mm=False)
         if u < updates:
             learner.tell(r)
     mean = learner.mean_trajectory()
     final = float(task.rewards(mean.y, mean.ydd, **kw).sum())
-    out = {"reward": rewards, "latent_dim": dims, "seed": seed,
+    out = {"reward": rewards, "reward_std": spread, "latent_dim": dims, "seed": seed,
            "final_mean_reward": final, "wall_s": time.perf_counter() - t0}
     if keep_policy:
         out["initial_mean_y"] = initial_y
         out["final_mean_y"] = mean.y[0]
+        out["omegas"] = np.asarray(learner.omega)
     return out
 
 

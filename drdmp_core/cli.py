@@ -110,12 +110,12 @@ def _register_core(sub: argparse._SubParsersAction) -> None:
 
     s = sub.add_parser(
         "results", help="rerun the benchmark sweeps and regenerate every table and figure",
-        description="Run every variant of the paper's Tables IV (planar) and V (circle) with the "
-                    "paper's settings, and write the JSON files, markdown reports with "
-                    "conclusions and PNG figures into --out (the committed results/ are this "
-                    "command's output).")
-    s.add_argument("--tasks", nargs="+", choices=["planar", "circle"],
-                   default=["planar", "circle"], help="tasks to sweep (default: both)")
+        description="Run every variant of the paper's Tables IV (planar) and V (circle) and "
+                    "Experiment 3 (cloth) with the paper's settings, and write the JSON files, "
+                    "markdown reports with conclusions and PNG figures into --out (the "
+                    "committed results/ are this command's output).")
+    s.add_argument("--tasks", nargs="+", choices=["planar", "circle", "cloth"],
+                   default=["planar", "circle", "cloth"], help="tasks to run (default: all)")
     s.add_argument("--out", default="results", help="output directory (default results)")
     s.add_argument("--runs", type=_positive_int, default=None,
                    help="runs per variant (default: the paper's)")

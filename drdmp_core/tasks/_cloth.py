@@ -85,14 +85,14 @@ class FoldScript:
 
     y_half: float = 0.25
     start: tuple[float, float, float] = (0.15, 0.25, 0.72)
-    laid: tuple[float, float, float] = (-0.17, 0.25, 0.36)
+    laid: tuple[float, float, float] = (-0.25, 0.25, 0.36)
     fold: tuple[float, float, float] = (0.17, 0.25, 0.03)
     t_laid: float = 1.8
     t_fold: float = 3.6
-    lag: float = 0.25
-    carry_short: float = 0.09
-    end_height: float = 0.06
-    end_yaw: float = 0.25
+    lag: float = 0.3
+    carry_short: float = 0.2
+    end_height: float = 0.08
+    end_yaw: float = 0.3
 
 
 @dataclass(frozen=True)
@@ -366,8 +366,9 @@ class ClothFoldTask:
         return np.kron(np.diag(s**2), np.eye(dmp.n_basis))
 
 
-def save_images(result: ClothRolloutResult, stem) -> list[Path]:
-    """Write a rollout's colour (PNG, RGB) and depth (16-bit PNG in mm, and a false-colour PNG)."""
+def save_images(result: ClothRolloutResult, stem, *, depth_mm: bool = True) -> list[Path]:
+    """Write a rollout's colour (PNG, RGB) and depth (false-colour PNG; with ``depth_mm`` also
+    the raw depth as a 16-bit PNG in millimetres)."""
     import cv2
 
     stem = Path(stem)
@@ -376,8 +377,11 @@ def save_images(result: ClothRolloutResult, stem) -> list[Path]:
     cv2.imwrite(str(colour), cv2.cvtColor(result.rgb, cv2.COLOR_RGB2BGR))
     d = result.depth
     valid = d > 0
-    depth_mm = stem.with_name(stem.name + "_depth_mm.png")
-    cv2.imwrite(str(depth_mm), np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16))
+    files = [colour]
+    if depth_mm:
+        raw = stem.with_name(stem.name + "_depth_mm.png")
+        cv2.imwrite(str(raw), np.clip(np.rint(d * 1000.0), 0, 65535).astype(np.uint16))
+        files.append(raw)
     vis = np.zeros(d.shape, np.uint8)
     if valid.any():
         # scale between the nearest garment points and just beyond the table (the floor, which
@@ -386,7 +390,7 @@ def save_images(result: ClothRolloutResult, stem) -> list[Path]:
         vis[valid] = np.clip(255 * (hi - d[valid]) / max(hi - lo, 1e-6), 0, 255).astype(np.uint8)
     depth_png = stem.with_name(stem.name + "_depth.png")
     cv2.imwrite(str(depth_png), cv2.applyColorMap(vis, cv2.COLORMAP_VIRIDIS))
-    return [colour, depth_mm, depth_png]
+    return [*files, depth_png]
 
 
 __all__ = [
