@@ -24,3 +24,7 @@ def register(sub: argparse._SubParsersAction) -> None:
     )
     p.add_argument("--timeout", type=float, default=15.0, help="seconds to wait (default 15)")
     p.set_defaults(func=_cmd_probe)
+
+    from drdmp_ros._bag_cli import register_bag
+
+    register_bag(sub)

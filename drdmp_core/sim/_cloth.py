@@ -799,7 +799,10 @@ class Cloth:
         segment. Every particle is then displaced out of that plane by a smooth random field
         (:func:`smooth_perturbation`, RMS ``params.init_perturbation_std`` at the far edge and
         zero at the held edge), and the cloth is simulated with the grippers fixed for
-        ``settle_time`` seconds (default ``params.hanging_settle_time``).
+        ``settle_time`` seconds (default ``params.hanging_settle_time``). If the grippers are
+        lower than the garment is long, the part that would be below the table top (or, beside
+        the table, below the floor) lies flat on it instead, trailing towards -x (the robots),
+        unperturbed.
 
         Parameters
         ----------
@@ -856,11 +859,22 @@ class Cloth:
             h = -h
         x = gl[None, :] + (s / rest_gap)[:, None] * (gr - gl)[None, :]
         x[:, 2] += h
+        normal = np.cross(gr - gl, [0.0, 0.0, 1.0])
+        nn = float(np.linalg.norm(normal))
+        normal = normal / nn if nn > 1e-9 else np.array([1.0, 0.0, 0.0])
+        if normal[0] > 0:
+            normal = -normal  # horizontal, perpendicular to the grasp segment, towards -x
+        # grippers lower than the garment is long: the excess lies flat on the table (or the
+        # floor beside it), trailing towards the robots (an isometric bend)
+        tab = as_array("table", table, (2,))
+        r = params.thickness / 2
+        inside = (np.abs(x[:, 0]) <= tab[0] / 2) & (np.abs(x[:, 1]) <= tab[1] / 2)
+        support = np.where(inside, r, params.z_floor + r)
+        excess = np.maximum(support - x[:, 2], 0.0)
+        x[:, 2] += excess
+        x[:, :2] += excess[:, None] * normal[None, :2]
         if params.init_perturbation_std > 0:
-            normal = np.cross(gr - gl, [0.0, 0.0, 1.0])
-            nn = float(np.linalg.norm(normal))
-            normal = normal / nn if nn > 1e-9 else np.array([1.0, 0.0, 0.0])
-            weight = np.abs(h) / max(float(np.abs(h).max()), 1e-12)
+            weight = np.abs(h) / max(float(np.abs(h).max()), 1e-12) * (excess == 0)
             f = smooth_perturbation(nx, ny, weight, params.init_perturbation_std, rng)
             x += f[:, None] * normal[None, :]
         ga = params.grasp_indices

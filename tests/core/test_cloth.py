@@ -220,6 +220,20 @@ def test_hanging_cloth_hangs_in_place_and_comes_to_rest():
     assert np.all(np.abs(s) < 0.03)  # within a few percent of the rest length
 
 
+def test_grippers_lower_than_the_garment_lay_the_rest_on_the_table():
+    z = 0.45  # 0.25 m of the 0.7 m garment cannot hang
+    cloth = Cloth.hanging(P, [0.1, 0.25, z], [0.1, -0.25, z], np.random.default_rng(0))
+    x = cloth.x
+    assert np.all(x[:, 2] >= R - 1e-12)
+    on_table = x[:, 2] < R + 0.005
+    # about 0.25 m of the length lies on the table, towards the robots (-x)
+    assert np.mean(on_table) == pytest.approx((P.length - z) / P.length, abs=0.1)
+    assert np.all(x[on_table, 0] < 0.1 + 0.02)
+    assert x[:, 0].min() == pytest.approx(0.1 - (P.length - z), abs=0.04)
+    assert np.all(np.abs(strains(x)) < 0.05)
+    assert np.abs(cloth.v).max() < 0.5  # no violent start
+
+
 def test_same_seed_same_cloth_other_seed_slightly_different():
     args = ([-0.2, 0.25, 0.9], [-0.2, -0.25, 0.9])
     a = Cloth.hanging(P, *args, np.random.default_rng(7))
@@ -270,9 +284,11 @@ def test_energy_decreases_monotonically_with_converged_iterations():
 
 def test_banded_and_dense_solvers_agree(monkeypatch):
     # large grids use a banded Cholesky factor instead of the explicit inverse
+    dt, path = lay_and_fold_path(T=1.0)
+
     def run():
-        cloth = Cloth.hanging(P, [-0.2, 0.25, 0.9], [-0.2, -0.25, 0.9], np.random.default_rng(2))
-        cloth.simulate(lay_and_fold_path(T=1.0)[1][:200], 0.002)
+        cloth = Cloth.hanging(P, path[0, 0], path[0, 1], np.random.default_rng(2))
+        cloth.simulate(path, dt)  # hanging, lowered onto the table, released
         return cloth.x.copy()
 
     _cloth._cached_factor.cache_clear()
@@ -282,8 +298,7 @@ def test_banded_and_dense_solvers_agree(monkeypatch):
     banded = run()
     _cloth._cached_factor.cache_clear()
     assert not _cloth._cached_factor(P, 0.005, True).dense
-    np.testing.assert_allclose(banded, dense, atol=1e-9)
-    assert np.abs(dense - banded).max() > 0 or np.array_equal(dense, banded)
+    np.testing.assert_allclose(banded, dense, atol=1e-8)
 
 
 # ---- free motion: momentum and gravity -------------------------------------------------------

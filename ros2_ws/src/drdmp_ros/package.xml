@@ -16,7 +16,10 @@
   <exec_depend>trajectory_msgs</exec_depend>
   <exec_depend>geometry_msgs</exec_depend>
   <exec_depend>diagnostic_msgs</exec_depend>
+  <exec_depend>rosgraph_msgs</exec_depend>
   <exec_depend>python3-yaml</exec_depend>
+  <!-- the mcap Python package (pip: mcap); rosbag2_storage_mcap is not needed -->
+  <exec_depend>python3-mcap</exec_depend>
 
   <test_depend>python3-pytest</test_depend>
 

@@ -8,6 +8,8 @@ package_name = "drdmp_ros"
 # install/drdmp_ros/lib/drdmp_ros/<name> in the colcon install tree everywhere.
 NODES = {
     "probe": "drdmp_ros.nodes.probe:main",
+    "recorder": "drdmp_ros.nodes.recorder:main",
+    "replayer": "drdmp_ros.nodes.replayer:main",
 }
 
 setup(

@@ -1,0 +1,650 @@
+"""BagReader and bag_info: read rosbag2 MCAP bag directories, finished or not.
+
+A finished MCAP file ends with a summary (schemas, channels, statistics, chunk indexes) and a
+footer; it is read through the index, in receive-time order, like rosbag2 does. A file whose
+writer was killed has no summary: it is read by a linear scan that keeps every complete record
+and stops at the first incomplete or damaged one, so everything up to the last complete chunk is
+readable (in file order). :func:`drdmp_ros.bag.reindex_bag` rewrites such a file into a finished
+one.
+"""
+
+from __future__ import annotations
+
+import heapq
+import importlib
+import io
+import os
+import struct
+from collections.abc import Iterable, Iterator
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, NamedTuple
+
+from mcap.data_stream import ReadDataStream
+from mcap.exceptions import McapError
+from mcap.opcode import Opcode
+from mcap.reader import SeekingReader
+from mcap.records import Channel, Chunk, Footer, Message, Metadata, Schema
+from mcap.stream_reader import breakup_chunk
+
+from drdmp_ros.bag._metadata import EMPTY_START_NS, METADATA_FILE, read_metadata
+from drdmp_ros.bag._msgdefs import MessageDefinition
+from drdmp_ros.bag._qos import parse_qos_profiles
+
+__all__ = ["BagMessage", "BagReader", "TopicInfo", "bag_info", "format_bag_info", "storage_files"]
+
+MCAP_MAGIC = b"\x89MCAP0\r\n"
+_RECORD_HEAD = struct.Struct("<BQ")
+_MAX_RECORD = 4 * 2**30
+
+
+class BagMessage(NamedTuple):
+    """One message of a bag: unpacks as ``topic, type, t_ns, msg``."""
+
+    topic: str
+    type: str
+    t_ns: int
+    msg: Any
+
+
+@dataclass
+class TopicInfo:
+    """A topic of a bag."""
+
+    name: str
+    type: str
+    serialization_format: str = "cdr"
+    message_count: int = 0
+    offered_qos_profiles: list[dict[str, Any]] = field(default_factory=list)
+    type_description_hash: str = ""
+
+
+@dataclass
+class _FileState:
+    """What is known about one .mcap file."""
+
+    path: Path
+    complete: bool = False
+    problem: str = ""
+    schemas: dict[int, Schema] = field(default_factory=dict)
+    channels: dict[int, Channel] = field(default_factory=dict)
+    counts: dict[int, int] = field(default_factory=dict)
+    start_ns: int = EMPTY_START_NS
+    end_ns: int = 0
+    message_count: int = 0
+    chunks: int = 0
+    valid_end: int = 0  # offset after the last complete record read by a scan
+    rosbag2_metadata: str = ""
+
+
+def _read_record(opcode: int, body: bytes):
+    stream = ReadDataStream(io.BytesIO(body))
+    if opcode == Opcode.CHUNK:
+        return Chunk.read(stream)
+    if opcode == Opcode.MESSAGE:
+        return Message.read(stream, len(body))
+    if opcode == Opcode.SCHEMA:
+        return Schema.read(stream)
+    if opcode == Opcode.CHANNEL:
+        return Channel.read(stream)
+    if opcode == Opcode.METADATA:
+        return Metadata.read(stream)
+    if opcode == Opcode.FOOTER:
+        return Footer.read(stream)
+    return None
+
+
+def scan_records(path: Path, state: _FileState) -> Iterator[Schema | Channel | Message | Metadata]:
+    """Yield the records of an MCAP file in file order, tolerating a truncated or damaged end.
+
+    Chunks are opened (and their CRC checked) and their records yielded; indexes and the summary
+    are skipped. ``state.complete`` tells afterwards whether the footer was reached,
+    ``state.problem`` why not, and ``state.valid_end`` where the last complete record ended.
+    """
+    size = os.path.getsize(path)
+    with open(path, "rb") as f:
+        if f.read(len(MCAP_MAGIC)) != MCAP_MAGIC:
+            state.problem = "not an MCAP file (bad magic)"
+            return
+        pos = len(MCAP_MAGIC)
+        state.valid_end = pos
+        while True:
+            head = f.read(_RECORD_HEAD.size)
+            if len(head) < _RECORD_HEAD.size:
+                state.problem = f"file ends after {pos} bytes without a footer (truncated)"
+                return
+            opcode, length = _RECORD_HEAD.unpack(head)
+            end = pos + _RECORD_HEAD.size + length
+            if length > _MAX_RECORD or end > size:
+                state.problem = (
+                    f"record at byte {pos} is incomplete (needs {end} bytes, file "
+                    f"has {size}): truncated"
+                )
+                return
+            body = f.read(length)
+            try:
+                record = _read_record(opcode, body)
+                inner = (
+                    breakup_chunk(record, validate_crc=True) if isinstance(record, Chunk) else None
+                )
+            except (McapError, ValueError, struct.error, EOFError) as exc:
+                state.problem = f"record at byte {pos} is damaged ({type(exc).__name__}: {exc})"
+                return
+            pos = end
+            state.valid_end = pos
+            if isinstance(record, Footer):
+                state.complete = True
+                return
+            if inner is not None:
+                state.chunks += 1
+                yield from inner
+            elif record is not None:
+                yield record
+
+
+_CLASSES: dict[str, Any] = {}
+
+
+def _message_class(type_name: str):
+    """The installed rclpy class of ``pkg/msg/Type``, or None."""
+    if type_name in _CLASSES:
+        return _CLASSES[type_name]
+    cls = None
+    parts = type_name.split("/")
+    if len(parts) in (2, 3) and all(parts):
+        try:
+            cls = getattr(importlib.import_module(f"{parts[0]}.msg"), parts[-1])
+        except (ImportError, AttributeError):
+            cls = None
+        if cls is not None and not hasattr(cls, "_TYPE_SUPPORT"):
+            cls = None
+    _CLASSES[type_name] = cls
+    return cls
+
+
+class _File:
+    """One .mcap file of a bag, opened through its index when it is complete."""
+
+    def __init__(self, path: Path) -> None:
+        self.path = path
+        self.state = _FileState(path)
+        self._summary = None
+        self._inspect()
+
+    def _inspect(self) -> None:
+        st = self.state
+        try:
+            with open(self.path, "rb") as f:
+                summary = SeekingReader(f).get_summary()
+        except (McapError, ValueError, struct.error, EOFError, OSError) as exc:
+            summary = None
+            reason = f"{type(exc).__name__}: {exc}"
+        else:
+            reason = ""
+        if summary is not None and summary.statistics is not None:
+            self._summary = summary
+            st.complete = True
+            st.schemas = dict(summary.schemas)
+            st.channels = dict(summary.channels)
+            stats = summary.statistics
+            st.counts = {c: int(stats.channel_message_counts.get(c, 0)) for c in st.channels}
+            st.message_count = int(stats.message_count)
+            st.chunks = int(stats.chunk_count)
+            if st.message_count:
+                st.start_ns, st.end_ns = int(stats.message_start_time), int(stats.message_end_time)
+            st.valid_end = os.path.getsize(self.path)
+            for meta in self._iter_metadata_indexed(summary):
+                if meta.name == "rosbag2":
+                    st.rosbag2_metadata = meta.metadata.get("serialized_metadata", "")
+            return
+        # No usable summary: scan everything that is complete.
+        for record in scan_records(self.path, st):
+            if isinstance(record, Schema):
+                st.schemas[record.id] = record
+            elif isinstance(record, Channel):
+                st.channels[record.id] = record
+                st.counts.setdefault(record.id, 0)
+            elif isinstance(record, Message):
+                st.counts[record.channel_id] = st.counts.get(record.channel_id, 0) + 1
+                st.message_count += 1
+                st.start_ns = min(st.start_ns, record.log_time)
+                st.end_ns = max(st.end_ns, record.log_time)
+            elif isinstance(record, Metadata) and record.name == "rosbag2":
+                st.rosbag2_metadata = record.metadata.get("serialized_metadata", "")
+        if st.complete:
+            st.problem = ""  # finished, but without summary/statistics: the scan is the index
+        elif not st.problem:
+            st.problem = reason or "no footer"
+
+    def _iter_metadata_indexed(self, summary) -> Iterator[Metadata]:
+        if not summary.metadata_indexes:
+            return
+        with open(self.path, "rb") as f:
+            for index in summary.metadata_indexes:
+                f.seek(index.offset)
+                head = f.read(_RECORD_HEAD.size)
+                opcode, length = _RECORD_HEAD.unpack(head)
+                record = _read_record(opcode, f.read(length))
+                if isinstance(record, Metadata):
+                    yield record
+
+    @property
+    def indexed(self) -> bool:
+        return self._summary is not None
+
+    def messages(
+        self, topics: set[str] | None, start_ns: int | None, end_ns: int | None
+    ) -> Iterator[tuple[int, int, Channel, Message]]:
+        """(log_time, order, channel, message) in log-time order (indexed) or file order."""
+        order = 0
+        if self._summary is not None and self._summary.chunk_indexes:
+            with open(self.path, "rb") as f:
+                reader = SeekingReader(f)
+                for _, channel, message in reader.iter_messages(
+                    topics=sorted(topics) if topics is not None else None,
+                    start_time=start_ns,
+                    end_time=None,
+                    log_time_order=True,
+                ):
+                    if end_ns is not None and message.log_time > end_ns:
+                        break  # log-time order: nothing later can be in range
+                    order += 1
+                    yield message.log_time, order, channel, message
+            return
+        channels: dict[int, Channel] = {}
+        scan_state = _FileState(self.path)
+        for record in scan_records(self.path, scan_state):
+            if isinstance(record, Channel):
+                channels[record.id] = record
+            elif isinstance(record, Message):
+                channel = channels.get(record.channel_id) or self.state.channels.get(
+                    record.channel_id
+                )
+                if channel is None:
+                    continue
+                if topics is not None and channel.topic not in topics:
+                    continue
+                if start_ns is not None and record.log_time < start_ns:
+                    continue
+                if end_ns is not None and record.log_time > end_ns:
+                    continue
+                order += 1
+                yield record.log_time, order, channel, record
+
+
+class BagReader:
+    """Read a rosbag2 bag directory of MCAP files (ours, or one ``ros2 bag record -s mcap`` made).
+
+    Parameters
+    ----------
+    path : str or Path
+        The bag directory (``metadata.yaml`` plus ``.mcap`` files). A directory without
+        ``metadata.yaml`` (a recorder that was killed) is read from its ``.mcap`` files; a
+        single ``.mcap`` file may be given too.
+
+    Attributes
+    ----------
+    metadata : dict or None
+        The normalized metadata.yaml mapping, if the bag has one.
+    complete : bool
+        True if metadata.yaml exists and every file has its footer and summary; False for a
+        bag whose writer did not finish (read what is readable, or repair it with
+        :func:`drdmp_ros.bag.reindex_bag`).
+    """
+
+    def __init__(self, path: str | Path) -> None:
+        self.path = Path(path)
+        if not self.path.exists():
+            raise FileNotFoundError(f"bag {str(self.path)!r} does not exist")
+        if self.path.is_file():
+            if self.path.suffix != ".mcap":
+                raise ValueError(
+                    f"path: expected a bag directory or an .mcap file, got {str(self.path)!r}"
+                )
+            self.metadata = None
+            paths = [self.path]
+        else:
+            self.metadata = read_metadata(self.path)
+            if self.metadata is not None:
+                paths = [self.path / p for p in self.metadata["relative_file_paths"]]
+                missing = [str(p.name) for p in paths if not p.is_file()]
+                if missing:
+                    raise FileNotFoundError(
+                        f"bag {str(self.path)!r}: {METADATA_FILE} lists missing files {missing}"
+                    )
+            else:
+                paths = storage_files(self.path)
+                if not paths:
+                    raise ValueError(
+                        f"path: {str(self.path)!r} has neither {METADATA_FILE} "
+                        "nor .mcap files; not a bag"
+                    )
+        self._files = [_File(p) for p in paths]
+        self.complete = self.metadata is not None and all(f.state.complete for f in self._files)
+        self._dynamic: dict[tuple[int, int], Any] = {}
+
+    # -- structure ------------------------------------------------------------------------
+    @property
+    def files(self) -> list[Path]:
+        """The bag's .mcap files."""
+        return [f.path for f in self._files]
+
+    def file_states(self) -> list[_FileState]:
+        """Per-file state: complete or not, why not, counts (used by bag_info and reindex)."""
+        return [f.state for f in self._files]
+
+    def topics(self) -> dict[str, TopicInfo]:
+        """Topic name -> :class:`TopicInfo`, with message counts from the files themselves."""
+        return topics_from_states(self.file_states(), self.metadata)
+
+    def definitions(self) -> dict[str, MessageDefinition]:
+        """Type name -> the message definition stored in the bag's schemas."""
+        out: dict[str, MessageDefinition] = {}
+        for f in self._files:
+            for schema in f.state.schemas.values():
+                out.setdefault(
+                    schema.name,
+                    MessageDefinition(
+                        schema.name, schema.encoding, schema.data.decode("utf-8", "replace")
+                    ),
+                )
+        return out
+
+    @property
+    def message_count(self) -> int:
+        return sum(f.state.message_count for f in self._files)
+
+    @property
+    def start_ns(self) -> int:
+        return min(
+            (f.state.start_ns for f in self._files if f.state.message_count), default=EMPTY_START_NS
+        )
+
+    @property
+    def end_ns(self) -> int:
+        return max((f.state.end_ns for f in self._files if f.state.message_count), default=0)
+
+    # -- messages -------------------------------------------------------------------------
+    def messages(
+        self,
+        topics: Iterable[str] | str | None = None,
+        *,
+        raw: bool = False,
+        start_ns: int | None = None,
+        end_ns: int | None = None,
+    ) -> Iterator[BagMessage]:
+        """Iterate over messages, in receive-time order (file order for an unfinished file).
+
+        Parameters
+        ----------
+        topics : str or iterable of str, optional
+            Only these topics (default all).
+        raw : bool, optional
+            Yield the serialized CDR bytes instead of deserialized messages.
+        start_ns, end_ns : int, optional
+            Only messages with ``start_ns <= t_ns <= end_ns``.
+
+        Yields
+        ------
+        message : BagMessage
+            ``(topic, type, t_ns, msg)``: ``msg`` is an rclpy message if the type is installed,
+            else an object decoded from the bag's own schema (mcap_ros2), or bytes if ``raw``.
+        """
+        wanted = (
+            {topics} if isinstance(topics, str) else (set(topics) if topics is not None else None)
+        )
+        streams = []
+        for index, f in enumerate(self._files):
+            streams.append(
+                (
+                    (t, index, order, channel, msg)
+                    for t, order, channel, msg in f.messages(wanted, start_ns, end_ns)
+                )
+            )
+        merged = (
+            heapq.merge(*streams, key=lambda item: (item[0], item[1], item[2]))
+            if len(streams) > 1
+            else streams[0]
+        )
+        for t, index, _, channel, message in merged:
+            schema = self._files[index].state.schemas.get(channel.schema_id)
+            type_name = schema.name if schema is not None else ""
+            data = message.data
+            yield BagMessage(
+                channel.topic,
+                type_name,
+                t,
+                data if raw else self._decode(index, schema, channel, data),
+            )
+
+    def deserialize(self, type_name: str, data: bytes):
+        """Deserialize CDR ``data`` of ``type_name`` with the installed rclpy type.
+
+        Raises
+        ------
+        ValueError
+            If the type is not installed (use :meth:`messages`, which falls back to the schema).
+        """
+        cls = _message_class(type_name)
+        if cls is None:
+            raise ValueError(f"type_name: {type_name!r} is not installed")
+        from rclpy.serialization import deserialize_message
+
+        return deserialize_message(data, cls)
+
+    def _decode(self, index: int, schema: Schema | None, channel: Channel, data: bytes):
+        type_name = schema.name if schema is not None else ""
+        if type_name and _message_class(type_name) is not None:
+            return self.deserialize(type_name, data)
+        key = (index, channel.schema_id)
+        decoder = self._dynamic.get(key)
+        if decoder is None:
+            from mcap_ros2.decoder import DecoderFactory
+
+            decoder = DecoderFactory().decoder_for(channel.message_encoding, schema)
+            if decoder is None:
+                raise ValueError(
+                    f"topic {channel.topic!r}: type {type_name!r} is not installed "
+                    "and the bag has no ros2msg schema for it; read it with raw=True"
+                )
+            self._dynamic[key] = decoder
+        return decoder(data)
+
+    def close(self) -> None:
+        """Nothing stays open between calls; kept for symmetry with BagWriter."""
+
+    def __enter__(self) -> BagReader:
+        return self
+
+    def __exit__(self, *exc) -> None:
+        self.close()
+
+
+def topics_from_states(states: list[_FileState], metadata: dict | None) -> dict[str, TopicInfo]:
+    """Topics of a set of files; QoS and hash from the channels, else from metadata.yaml."""
+    out: dict[str, TopicInfo] = {}
+    for st in states:
+        for cid, channel in st.channels.items():
+            schema = st.schemas.get(channel.schema_id)
+            info = out.get(channel.topic)
+            if info is None:
+                info = out[channel.topic] = TopicInfo(
+                    name=channel.topic,
+                    type=schema.name if schema is not None else "",
+                    serialization_format=channel.message_encoding,
+                    offered_qos_profiles=_channel_qos(channel),
+                    type_description_hash=channel.metadata.get("topic_type_hash", ""),
+                )
+            info.message_count += st.counts.get(cid, 0)
+    if metadata is not None:  # rosbag2 keeps QoS and hash in metadata.yaml too
+        for entry in metadata["topics_with_message_count"]:
+            tm = entry["topic_metadata"]
+            info = out.get(tm["name"])
+            if info is None:  # declared but never written
+                out[tm["name"]] = TopicInfo(
+                    tm["name"],
+                    tm["type"],
+                    tm["serialization_format"],
+                    0,
+                    tm["offered_qos_profiles"],
+                    tm["type_description_hash"],
+                )
+                continue
+            if not info.offered_qos_profiles:
+                info.offered_qos_profiles = tm["offered_qos_profiles"]
+            if not info.type_description_hash:
+                info.type_description_hash = tm["type_description_hash"]
+    return out
+
+
+def storage_files(bag_dir: Path) -> list[Path]:
+    """The .mcap files of a bag directory, in split order (``name_0``, ``name_1``, ...)."""
+    return sorted(bag_dir.glob("*.mcap"), key=_file_order)
+
+
+def _file_order(path: Path) -> tuple[int, str]:
+    stem = path.stem
+    tail = stem.rsplit("_", 1)[-1]
+    return (int(tail) if tail.isdigit() else 0, path.name)
+
+
+def _channel_qos(channel: Channel) -> list[dict[str, Any]]:
+    try:
+        return parse_qos_profiles(channel.metadata.get("offered_qos_profiles", ""))
+    except (ValueError, KeyError, TypeError):
+        return []
+
+
+def bag_info(path: str | Path) -> dict[str, Any]:
+    """Summary of a bag: files, size, duration, topics with types and message counts.
+
+    Counts, times and sizes come from the .mcap files themselves (their statistics, or a scan of
+    an unfinished file); differences with metadata.yaml are listed in ``problems``.
+
+    Returns
+    -------
+    info : dict
+        Keys ``path``, ``complete``, ``has_metadata``, ``storage_identifier``, ``version``,
+        ``ros_distro``, ``files`` (each ``path``, ``size_bytes``, ``complete``, ``messages``,
+        ``problem``), ``size_bytes``, ``message_count``, ``start_ns``, ``end_ns``,
+        ``duration_ns``, ``topics`` (each ``name``, ``type``, ``message_count``,
+        ``serialization_format``), ``custom_data`` and ``problems`` (list of str).
+    """
+    reader = BagReader(path)
+    meta = reader.metadata
+    problems: list[str] = []
+    files = []
+    for st in reader.file_states():
+        files.append(
+            {
+                "path": st.path.name,
+                "size_bytes": st.path.stat().st_size,
+                "complete": st.complete,
+                "messages": st.message_count,
+                "problem": st.problem,
+            }
+        )
+        if not st.complete:
+            problems.append(
+                f"{st.path.name}: {st.problem}; {st.message_count} messages in "
+                f"{st.chunks} complete chunks are readable"
+            )
+    if meta is None and not reader.path.is_file():
+        problems.append(f"no {METADATA_FILE}: the recorder did not finish")
+    topics = reader.topics()
+    if meta is not None:
+        if meta["message_count"] != reader.message_count:
+            problems.append(
+                f"{METADATA_FILE} says {meta['message_count']} messages, the files "
+                f"hold {reader.message_count}"
+            )
+        for entry in meta["topics_with_message_count"]:
+            name = entry["topic_metadata"]["name"]
+            if name in topics and topics[name].message_count != entry["message_count"]:
+                problems.append(
+                    f"{METADATA_FILE} says {entry['message_count']} messages on "
+                    f"{name}, the files hold {topics[name].message_count}"
+                )
+    if problems and not reader.path.is_file():
+        problems.append(f"repair with: drdmp bag reindex {reader.path}")
+    count = reader.message_count
+    start, end = reader.start_ns, reader.end_ns
+    return {
+        "path": str(reader.path),
+        "complete": reader.complete,
+        "has_metadata": meta is not None,
+        "storage_identifier": "mcap",
+        "version": meta["version"] if meta else None,
+        "ros_distro": (meta or {}).get("ros_distro", ""),
+        "files": files,
+        "size_bytes": sum(f["size_bytes"] for f in files),
+        "message_count": count,
+        "start_ns": start if count else None,
+        "end_ns": end if count else None,
+        "duration_ns": (end - start) if count else 0,
+        "topics": [
+            {
+                "name": t.name,
+                "type": t.type,
+                "message_count": t.message_count,
+                "serialization_format": t.serialization_format,
+            }
+            for t in sorted(topics.values(), key=lambda t: t.name)
+        ],
+        "custom_data": (meta or {}).get("custom_data"),
+        "problems": problems,
+    }
+
+
+def _size(n: int) -> str:
+    for unit in ("B", "KiB", "MiB", "GiB"):
+        if n < 1024 or unit == "GiB":
+            return f"{n:.1f} {unit}" if unit != "B" else f"{n} B"
+        n /= 1024
+    return f"{n} B"  # pragma: no cover
+
+
+def _stamp(ns: int) -> str:
+    import datetime
+
+    dt = datetime.datetime.fromtimestamp(ns // 10**9, tz=datetime.UTC)
+    return f"{dt:%b %d %Y %H:%M:%S}.{ns % 10**9:09d} UTC ({ns // 10**9}.{ns % 10**9:09d})"
+
+
+def format_bag_info(info: dict[str, Any]) -> str:
+    """Text in the layout of ``ros2 bag info`` (plus the problems found, if any)."""
+    pad = "{:<19}".format
+    lines = [
+        pad("Files:") + ("\n" + pad("")).join(f["path"] for f in info["files"]),
+        pad("Bag size:") + _size(info["size_bytes"]),
+        pad("Storage id:") + info["storage_identifier"],
+        pad("ROS Distro:") + (info["ros_distro"] or "unknown"),
+        pad("Duration:") + f"{info['duration_ns'] / 1e9:.9f}s",
+    ]
+    if info["message_count"]:
+        lines.append(pad("Start:") + _stamp(info["start_ns"]))
+        lines.append(pad("End:") + _stamp(info["end_ns"]))
+    lines.append(pad("Messages:") + str(info["message_count"]))
+    topics = info["topics"]
+    if topics:
+        width = max(len(t["name"]) for t in topics)
+        tw = max(len(t["type"]) for t in topics)
+        for i, t in enumerate(topics):
+            lines.append(
+                pad("Topic information:" if i == 0 else "")
+                + f"Topic: {t['name']:<{width}} | Type: {t['type']:<{tw}} | "
+                f"Count: {t['message_count']} | "
+                f"Serialization Format: {t['serialization_format']}"
+            )
+    else:
+        lines.append(pad("Topic information:"))
+    if info.get("custom_data"):
+        lines.append(
+            pad("Custom data:")
+            + ", ".join(f"{k}={v}" for k, v in sorted(info["custom_data"].items()))
+        )
+    if info["problems"]:
+        lines.append("")
+        lines.append("WARNING: this bag is not finished or not consistent:")
+        lines.extend(f"  - {p}" for p in info["problems"])
+    return "\n".join(lines)
