@@ -20,7 +20,7 @@ from pathlib import Path
 import numpy as np
 from scipy import stats
 
-from drdmp_core._bench import BenchSpec, aggregate, run_many, run_once, write_json
+from drdmp_core._bench import BenchSpec, aggregate, ci95, run_many, run_once, write_json
 from drdmp_core._report import REPORT_UPDATES, markdown_table, neglog_cost, plot_curves
 
 
@@ -73,6 +73,30 @@ def sweep_specs(task: str, *, runs=None, updates=None, seed: int = 0) -> list[Be
             for v in _variants(task)]
 
 
+def _run_grouped(specs: list[BenchSpec], extra=None, **kw) -> tuple[list[list[dict]], float]:
+    """Every run of every spec through one pool; the results grouped per spec, and the wall time.
+
+    ``extra(spec, run)`` gives arguments appended to that run's :func:`run_once` arguments.
+    """
+    args, owner = [], []
+    for i, spec in enumerate(specs):
+        for run, a in enumerate(spec.run_args()):
+            args.append((*a, *(extra(spec, run) if extra else ())))
+            owner.append(i)
+    t0 = time.perf_counter()
+    flat = run_many(args, **kw)
+    wall = time.perf_counter() - t0
+    groups: list[list[dict]] = [[] for _ in specs]
+    for res, i in zip(flat, owner, strict=True):
+        groups[i].append(res)
+    return groups, wall
+
+
+def _aggregate_shared(spec: BenchSpec, runs: list[dict], jobs: int) -> dict:
+    # the wall time of a variant inside a shared pool: its share of the CPU time
+    return aggregate(spec, runs, sum(m["wall_s"] for m in runs) / max(jobs, 1), jobs)
+
+
 def run_sweep(task: str, out_dir, *, runs=None, updates=None, seed: int = 0, jobs: int = 2,
               progress: bool = True) -> dict:
     """Run every variant of ``task`` and write the JSON files, report and figures.
@@ -84,20 +108,10 @@ def run_sweep(task: str, out_dir, *, runs=None, updates=None, seed: int = 0, job
     """
     out_dir = Path(out_dir)
     specs = sweep_specs(task, runs=runs, updates=updates, seed=seed)
-    args, owner = [], []
-    for i, spec in enumerate(specs):
-        for a in spec.run_args():
-            args.append(a)
-            owner.append(i)
-    t0 = time.perf_counter()
-    flat = run_many(args, jobs=jobs, progress=progress, desc=f"{task} sweep")
-    wall = time.perf_counter() - t0
-    results = []
-    files = []
-    for i, spec in enumerate(specs):
-        mine = [res for res, o in zip(flat, owner, strict=True) if o == i]
-        # the wall time of a variant inside a shared pool: its share of the CPU time
-        res = aggregate(spec, mine, sum(m["wall_s"] for m in mine) / max(jobs, 1), jobs)
+    groups, wall = _run_grouped(specs, jobs=jobs, progress=progress, desc=f"{task} sweep")
+    results, files = [], []
+    for spec, mine in zip(specs, groups, strict=True):
+        res = _aggregate_shared(spec, mine, jobs)
         results.append(res)
         files.append(write_json(res, out_dir / task / f"{slug(res['label'])}.json"))
     files += write_task_outputs(task, results, out_dir, sweep_wall_s=wall, jobs=jobs)
@@ -124,8 +138,6 @@ def compare_to_baseline(results: list[dict], baseline: str = "DMP", update: int 
         smaller cost), ``p`` (two-sided Welch p-value; NaN with fewer than two runs),
         sorted best first.
     """
-    from drdmp_core._bench import ci95
-
     base = next((d for d in results if d["label"] == baseline), None)
     b = _final_scores(base, update) if base is not None else None
     rows = []
@@ -241,8 +253,6 @@ def plot_latent_dim(results: list[dict], path) -> Path:
     fams: dict[str, list[tuple[float, float, float]]] = {}
     for d in results:
         v = _final_scores(d)
-        from drdmp_core._bench import ci95
-
         if d["method"] == "pdr":
             x = d["mf"] / d["settings"]["n_basis"]
         else:
@@ -334,19 +344,14 @@ def run_cloth(out_dir, *, runs=None, updates=None, seed: int = 0, jobs: int = 2,
     out_dir = Path(out_dir)
     specs = [BenchSpec.make("cloth", runs=runs, updates=updates, seed=seed, **v)
              for v in CLOTH_VARIANTS]
-    args, owner = [], []
-    for i, spec in enumerate(specs):
+    def images(spec, run):
         img = out_dir / "cloth" / "images" / slug(spec.config.label)
-        for run, a in enumerate(spec.run_args()):
-            args.append((*a, True, str(img) if run == 0 else None))
-            owner.append(i)
-    t0 = time.perf_counter()
-    flat = run_many(args, jobs=jobs, progress=progress, desc="cloth")
-    wall = time.perf_counter() - t0
+        return (True, str(img) if run == 0 else None)
+
+    groups, wall = _run_grouped(specs, images, jobs=jobs, progress=progress, desc="cloth")
     results, omegas, files = [], {}, []
-    for i, spec in enumerate(specs):
-        mine = [res for res, o in zip(flat, owner, strict=True) if o == i]
-        res = aggregate(spec, mine, sum(m["wall_s"] for m in mine) / max(jobs, 1), jobs)
+    for spec, mine in zip(specs, groups, strict=True):
+        res = _aggregate_shared(spec, mine, jobs)
         res["reward_std_per_run"] = [m["reward_std"] for m in mine]
         results.append(res)
         omegas[res["label"]] = mine[0]["omegas"]

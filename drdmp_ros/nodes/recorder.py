@@ -39,7 +39,6 @@ from drdmp_ros._env import ensure_ros_environment
 ensure_ros_environment()
 
 import rclpy  # noqa: E402
-from rcl_interfaces.msg import ParameterDescriptor  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -57,6 +56,7 @@ from drdmp_ros.bag._writer import (  # noqa: E402
     DEFAULT_MAX_CHUNK_INTERVAL,
     BagWriter,
 )
+from drdmp_ros.nodes._params import param_reader  # noqa: E402
 
 NODE_NAME = "drdmp_recorder"
 
@@ -72,13 +72,7 @@ class Recorder(Node):
 
     def __init__(self, overrides: dict | None = None) -> None:
         super().__init__(NODE_NAME)
-        o = {k: v for k, v in (overrides or {}).items() if v is not None}
-
-        def param(name, default, description):
-            value = self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)
-            ).value
-            return o.get(name, value)
+        param = param_reader(self, overrides)
 
         topics = param("topics", Parameter.Type.STRING_ARRAY, "topics to record")
         self.output = param("output", "", "bag directory to create")

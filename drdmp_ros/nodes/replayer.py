@@ -34,7 +34,6 @@ from drdmp_ros._env import ensure_ros_environment
 ensure_ros_environment()
 
 import rclpy  # noqa: E402
-from rcl_interfaces.msg import ParameterDescriptor  # noqa: E402
 from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
@@ -44,6 +43,7 @@ from rclpy.signals import SignalHandlerOptions  # noqa: E402
 from drdmp_ros.bag._qos import publisher_qos_for_replay, to_rclpy_qos  # noqa: E402
 from drdmp_ros.bag._reader import BagReader, _message_class  # noqa: E402
 from drdmp_ros.bag._ros_args import split_ros_args  # noqa: E402
+from drdmp_ros.nodes._params import param_reader  # noqa: E402
 
 NODE_NAME = "drdmp_replayer"
 
@@ -87,13 +87,7 @@ class Replayer(Node):
 
     def __init__(self, overrides: dict | None = None) -> None:
         super().__init__(NODE_NAME)
-        o = {k: v for k, v in (overrides or {}).items() if v is not None}
-
-        def param(name, default, description):
-            value = self.declare_parameter(
-                name, default, ParameterDescriptor(description=description)
-            ).value
-            return o.get(name, value)
+        param = param_reader(self, overrides)
 
         self.bag = str(param("bag", "", "bag directory to play"))
         self.rate = float(param("rate", 1.0, "playback rate"))

@@ -158,3 +158,4 @@ def same_fields(rc, rb, where: str = "msg") -> None:
             np.testing.assert_array_equal(np.asarray(x), np.asarray(b), err_msg=path)
         else:
             assert a == b, path
+

@@ -11,7 +11,6 @@ on the bag files' contents, with long timeouts.
 from __future__ import annotations
 
 import signal
-import subprocess
 import sys
 import textwrap
 import time
@@ -21,10 +20,10 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bag_processes import finish, start_module, start_python
 from test_bag import independent_typestore
 from test_bag_messages import STACK_TOPICS, same_fields, stack_message
 
-from drdmp_ros._env import ros_environment
 from drdmp_ros.bag import BagReader, bag_info, reindex_bag
 
 pytestmark = pytest.mark.ros
@@ -68,37 +67,6 @@ PUBLISHER = textwrap.dedent(
 )
 
 
-def _python(code: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-c", code, *args],
-        env=ros_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _module(module: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", module, *args],
-        env=ros_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _finish(proc: subprocess.Popen, sig: int | None = None, timeout: float = 60) -> str:
-    if sig is not None:
-        proc.send_signal(sig)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return out + err
-
-
 def _wait_for_messages(bag: Path, count: int, timeout: float = 60.0) -> int:
     """Poll the (still open) bag until it holds ``count`` messages; return what it holds."""
     deadline = time.monotonic() + timeout
@@ -133,24 +101,24 @@ def test_recorders_stopped_by_sigint_and_sigkill(tmp_path):
     topics = list(STACK_TOPICS)
     bags = {name: tmp_path / name for name in ("sigint", "sigkill")}
     recorders = {
-        "sigint": _module(
+        "sigint": start_module(
             "drdmp_ros.nodes.recorder", "--topics", *topics, "--output", str(bags["sigint"])
         ),
-        "sigkill": _module(
+        "sigkill": start_module(
             "drdmp_ros._bag_cli", "record", "--topics", *topics, "--output", str(bags["sigkill"])
         ),
     }
     logs = {}
     try:
-        publisher = _python(PUBLISHER.format(here=str(HERE)), str(N), str(len(recorders)))
-        pub_log = _finish(publisher, timeout=120)
+        publisher = start_python(PUBLISHER.format(here=str(HERE)), str(N), str(len(recorders)))
+        pub_log = finish(publisher, timeout=120)
         assert publisher.returncode == 0, pub_log
         assert f"published {N} True" in pub_log
         for name, bag in bags.items():  # received and flushed to the file (chunk age limit)
             assert _wait_for_messages(bag, total) == total, name
     finally:
-        logs["sigkill"] = _finish(recorders["sigkill"], signal.SIGKILL)
-        logs["sigint"] = _finish(recorders["sigint"], signal.SIGINT)
+        logs["sigkill"] = finish(recorders["sigkill"], signal.SIGKILL)
+        logs["sigint"] = finish(recorders["sigint"], signal.SIGINT)
 
     bag = bags["sigint"]
     assert recorders["sigint"].returncode == 0, logs["sigint"]
@@ -192,7 +160,7 @@ def test_recorders_stopped_by_sigint_and_sigkill(tmp_path):
 def test_recorders_stop_after_duration_and_on_sigterm(tmp_path):
     """No publisher: one recorder stops by its duration, one on SIGTERM; both bags are valid."""
     timed, term = tmp_path / "timed", tmp_path / "term"
-    by_duration = _module(
+    by_duration = start_module(
         "drdmp_ros.nodes.recorder",
         "--ros-args",
         "-p",
@@ -202,7 +170,7 @@ def test_recorders_stop_after_duration_and_on_sigterm(tmp_path):
         "-p",
         "duration:=1.0",
     )
-    by_signal = _module(
+    by_signal = start_module(
         "drdmp_ros._bag_cli", "record", "--topics", "/drdmp/nobody", "--output", str(term)
     )
     try:
@@ -210,8 +178,8 @@ def test_recorders_stop_after_duration_and_on_sigterm(tmp_path):
         while not any(term.glob("*.mcap")) and time.monotonic() < deadline:
             time.sleep(0.05)
     finally:
-        log_term = _finish(by_signal, signal.SIGTERM)
-    log_timed = _finish(by_duration, timeout=90)
+        log_term = finish(by_signal, signal.SIGTERM)
+    log_timed = finish(by_duration, timeout=90)
     assert by_duration.returncode == 0, log_timed
     assert "stopped by duration" in log_timed
     assert "never saw a publisher on /drdmp/nobody_publishes_this" in log_timed

@@ -10,7 +10,6 @@ from __future__ import annotations
 import itertools
 import json
 import signal
-import subprocess
 import sys
 import textwrap
 from pathlib import Path
@@ -19,9 +18,9 @@ import pytest
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 
+from bag_processes import finish, start_module, start_python
 from test_bag_messages import T0
 
-from drdmp_ros._env import ros_environment
 from drdmp_ros.bag import BagWriter
 
 pytestmark = pytest.mark.ros
@@ -56,37 +55,6 @@ SUBSCRIBER = textwrap.dedent(
 )
 
 
-def _python(code: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-c", code, *args],
-        env=ros_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _module(module: str, *args: str) -> subprocess.Popen:
-    return subprocess.Popen(
-        [sys.executable, "-m", module, *args],
-        env=ros_environment(),
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-
-
-def _finish(proc: subprocess.Popen, sig: int | None = None, timeout: float = 60) -> str:
-    if sig is not None:
-        proc.send_signal(sig)
-    try:
-        out, err = proc.communicate(timeout=timeout)
-    except subprocess.TimeoutExpired:
-        proc.kill()
-        out, err = proc.communicate()
-    return out + err
-
-
 def test_replayer_remaps_scales_rate_loops_and_publishes_clock(tmp_path):
     bag = tmp_path / "play"
     gaps = [0.05, 0.4, 0.05, 0.4, 0.05]  # seconds between consecutive /chatter messages
@@ -100,8 +68,8 @@ def test_replayer_remaps_scales_rate_loops_and_publishes_clock(tmp_path):
             w.write("/chatter", String(data=f"msg {k}"), t)
         w.write("/drdmp/rewards", Float64MultiArray(data=[1.0, -2.5]), times[2] + 1)
     passes = 2
-    listener = _python(SUBSCRIBER, str(passes * len(times)), str(passes))
-    replayer = _module(
+    listener = start_python(SUBSCRIBER, str(passes * len(times)), str(passes))
+    replayer = start_module(
         "drdmp_ros.nodes.replayer",
         str(bag),
         "--rate",
@@ -114,9 +82,9 @@ def test_replayer_remaps_scales_rate_loops_and_publishes_clock(tmp_path):
         "1",
     )
     try:
-        out = _finish(listener, timeout=120)
+        out = finish(listener, timeout=120)
     finally:
-        rep_log = _finish(replayer, signal.SIGINT)
+        rep_log = finish(replayer, signal.SIGINT)
     assert listener.returncode == 0, out
     got = json.loads(out.strip().splitlines()[-1])
     assert replayer.returncode == 0, rep_log
