@@ -28,3 +28,25 @@ def register(sub: argparse._SubParsersAction) -> None:
     from drdmp_ros._bag_cli import register_bag
 
     register_bag(sub)
+
+    p = sub.add_parser(
+        "stack",
+        help="run the ROS 2 node stack described in a stack config (simulated learning demo)",
+        description=(
+            "Start every node of the stack config (default config/stack.yaml: sim_backend, "
+            "executor, vision_reward, learner, recorder) as its own process, print their "
+            "output prefixed by node name, restart nodes marked respawn, and stop everything "
+            "cleanly on Ctrl-C or when the required node (the learner) exits. The same config "
+            "is read by `ros2 launch drdmp_ros sim_learning.launch.py`. See docs/ros_stack.md."
+        ),
+    )
+    p.add_argument("--config", metavar="FILE", help="stack config YAML (default config/stack.yaml)")
+    p.add_argument("--set", action="append", metavar="NODE.PARAM=VALUE",
+                   help="override a node parameter, e.g. --set learner.updates=2 (repeatable)")
+    p.set_defaults(func=_cmd_stack)
+
+
+def _cmd_stack(args: argparse.Namespace) -> int:
+    from drdmp_ros._stack import stack_main
+
+    return stack_main(args)

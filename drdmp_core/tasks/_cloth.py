@@ -268,6 +268,78 @@ class ClothFoldTask:
             self._q_start = ik_trajectory(self.scene, T0, self.scene.home_q).q[0]
         return self._q_start
 
+    # ------------------------------------------------------------------ stages of a rollout
+    def plan(self, y):
+        """IK of a 12-D trajectory, warm-started from :meth:`start_configuration`.
+
+        Parameters
+        ----------
+        y : array_like, shape (Nt, 12)
+
+        Returns
+        -------
+        ik : IKResult
+            ``ik.q``: joint trajectory (Nt, 14); ``ik.residual``: per-pose residuals (Nt,).
+        """
+        from drdmp_core.sim._ik import ik_trajectory
+
+        y = as_array("y", y, shape=(self.n_steps, 12), names=("Nt", 12))
+        return ik_trajectory(self.scene, self.poses(y), self.start_configuration())
+
+    def acceleration_cost(self, q, dt: float) -> np.ndarray:
+        """Per-step acceleration cost ``acc_weight * |qdd_t|^2 * dt`` of a joint trajectory.
+
+        ``q``: shape (Nt, 14) sampled every ``dt``; returns shape (Nt,) (its sum is R_acc).
+        """
+        q = as_array("q", q, shape=(None, self.scene.nq), names=("Nt", "nq"))
+        qdd = np.gradient(np.gradient(q, dt, axis=0), dt, axis=0)
+        return self.config.acc_weight * (qdd**2).sum(axis=1) * dt
+
+    def simulate(self, q, dt: float, rng: np.random.Generator, timings: dict | None = None):
+        """Track ``q`` (from its first sample) and let the garment follow, fall and settle.
+
+        Parameters
+        ----------
+        q : array_like, shape (Nt, 14)
+            Commanded joint trajectory sampled every ``dt``.
+        dt : float
+        rng : numpy.random.Generator
+            The garment's initial perturbation.
+        timings : dict, optional
+            Receives the seconds spent in ``"tracking"`` and ``"cloth"``.
+
+        Returns
+        -------
+        tracking : TrackingResult
+        cloth : Cloth
+            The garment after the release and ``settle_time``.
+        """
+        from drdmp_core.sim._cloth import Cloth
+        from drdmp_core.sim._tracking import track
+
+        q = as_array("q", q, shape=(None, self.scene.nq), names=("Nt", "nq"))
+        t0 = time.perf_counter()
+        tr = track(self.scene, q, dt, q[0])
+        t1 = time.perf_counter()
+        step = max(1, round(self.config.cloth_dt / tr.dt))
+        G = self.scene.gripper_poses(tr.q[::step])[:, :, :3, 3]  # (T, 2, 3)
+        cloth = Cloth.hanging(self.cloth_params, G[0, 0], G[0, 1], rng, table=self.table)
+        cloth.simulate(G, tr.dt * step, release_at_end=True, settle_time=self.config.settle_time)
+        if timings is not None:
+            timings.update(tracking=t1 - t0, cloth=time.perf_counter() - t1)
+        return tr, cloth
+
+    def render(self, cloth, rng: np.random.Generator) -> tuple[np.ndarray, np.ndarray]:
+        """Colour (H, W, 3) uint8 and depth (H, W) float32 images of the garment on the table."""
+        return self.camera.render(cloth.x, cloth.triangles, table=self.table, rng=rng,
+                                  noise=self.config.camera_noise)
+
+    def score(self, rgb, depth, K=None):
+        """The vision terms R_color, R_depth (Eqs. 29-30) of an image pair (VisionReward)."""
+        from drdmp_core._vision import vision_reward
+
+        return vision_reward(rgb, depth, self.camera.K if K is None else K, self.vision_params)
+
     def rollout(self, y, rng: np.random.Generator, *, keep_images: bool = True
                 ) -> ClothRolloutResult:
         """Simulate one rollout of the Cartesian trajectory ``y`` (module docstring).
@@ -282,35 +354,20 @@ class ClothFoldTask:
         -------
         result : ClothRolloutResult
         """
-        from drdmp_core._vision import vision_reward
-        from drdmp_core.sim._cloth import Cloth
-        from drdmp_core.sim._ik import ik_trajectory
-        from drdmp_core.sim._tracking import track
-
-        y = as_array("y", y, shape=(self.n_steps, 12), names=("Nt", 12))
-        cfg = self.config
         timings = {"dmp": 0.0}
         t0 = time.perf_counter()
-        ik = ik_trajectory(self.scene, self.poses(y), self.start_configuration())
+        ik = self.plan(y)
         t1 = time.perf_counter()
-        tr = track(self.scene, ik.q, self.dt, ik.q[0])
-        t2 = time.perf_counter()
-        step = max(1, round(cfg.cloth_dt / tr.dt))
-        G = self.scene.gripper_poses(tr.q[::step])[:, :, :3, 3]  # (T, 2, 3)
-        cloth = Cloth.hanging(self.cloth_params, G[0, 0], G[0, 1], rng, table=self.table)
-        cloth.simulate(G, tr.dt * step, release_at_end=True, settle_time=cfg.settle_time)
+        tr, cloth = self.simulate(ik.q, self.dt, rng, timings)
         t3 = time.perf_counter()
-        rgb, depth = self.camera.render(cloth.x, cloth.triangles, table=self.table, rng=rng,
-                                        noise=cfg.camera_noise)
+        rgb, depth = self.render(cloth, rng)
         t4 = time.perf_counter()
-        vis = vision_reward(rgb, depth, self.camera.K, self.vision_params)
-        qdd = np.gradient(np.gradient(ik.q, self.dt, axis=0), self.dt, axis=0)
-        acc_t = cfg.acc_weight * (qdd**2).sum(axis=1) * self.dt  # (Nt,)
+        vis = self.score(rgb, depth)
+        acc_t = self.acceleration_cost(ik.q, self.dt)  # (Nt,)
         r_t = -acc_t
         r_t[-1] -= vis.R_color + vis.R_depth
         t5 = time.perf_counter()
-        timings.update(ik=t1 - t0, tracking=t2 - t1, cloth=t3 - t2, render=t4 - t3,
-                       reward=t5 - t4)
+        timings.update(ik=t1 - t0, render=t4 - t3, reward=t5 - t4)
         return ClothRolloutResult(
             reward=float(r_t.sum()), R_acc=float(acc_t.sum()), R_color=float(vis.R_color),
             R_depth=float(vis.R_depth), r_t=r_t, q_ref=ik.q, q=tr.q,

@@ -10,6 +10,10 @@ NODES = {
     "probe": "drdmp_ros.nodes.probe:main",
     "recorder": "drdmp_ros.nodes.recorder:main",
     "replayer": "drdmp_ros.nodes.replayer:main",
+    "sim_backend": "drdmp_ros.nodes.sim_backend:main",
+    "executor": "drdmp_ros.nodes.executor:main",
+    "vision_reward": "drdmp_ros.nodes.vision_reward:main",
+    "learner": "drdmp_ros.nodes.learner:main",
 }
 
 setup(

@@ -1,0 +1,35 @@
+# ROS 2 parameters of the simulated stack (config/stack.yaml). Every node but sim_backend runs
+# on the simulator's clock (/clock): the simulation is faster than real time.
+sim_backend:
+  ros__parameters:
+    seed: 0
+    joint_state_rate: 100.0
+    depth_encoding: 32FC1
+executor:
+  ros__parameters:
+    use_sim_time: true
+    envelope_mode: scale
+    max_time_scale: 3.0
+    # rad/s^2, the same for both arms (a project choice: Barrett publishes no acceleration
+    # limits; the scripted demonstration peaks at 6.8 rad/s^2)
+    acceleration_limits: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+vision_reward:
+  ros__parameters:
+    use_sim_time: true
+    image_durability: transient_local   # a restarted vision_reward gets the last image pair
+learner:
+  ros__parameters:
+    use_sim_time: true
+    method: idr
+    ns: 1
+    rollouts: 12
+    reuse: 1
+    seed: 0
+    updates: 4
+    autostart: true
+    exit_when_done: true
+    checkpoint_dir: drdmp_run/session
+    wait_scene_ready: true
+recorder:
+  ros__parameters:
+    use_sim_time: true

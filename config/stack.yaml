@@ -1,0 +1,30 @@
+# The simulated dual-arm learning stack (docs/ros_stack.md). One description, read by
+#   drdmp stack [--config config/stack.yaml]           (these machines: every node its own process)
+#   ros2 launch drdmp_ros sim_learning.launch.py       (a full ROS 2 Jazzy install)
+# Paths are relative to this file. Each node gets `params_file` (a standard ROS 2 parameter
+# file with one section per node) plus its own `parameters`, then `remappings`.
+name: sim_learning
+params_file: ros/sim.yaml
+nodes:
+  - name: sim_backend
+    executable: sim_backend
+    respawn: false
+  - name: executor
+    executable: executor
+    respawn: true          # restarted if it dies; the learner re-sends the rollout in flight
+  - name: vision_reward
+    executable: vision_reward
+    respawn: true
+  - name: learner
+    executable: learner
+    required: true         # the stack stops when the learner exits (after `updates`)
+  - name: recorder
+    executable: recorder
+    # every rollout: request (parameter sample), result (executed trajectory, R_acc), images,
+    # reward terms, progress and the policy before and after each update
+    parameters:
+      output: drdmp_run/bag
+      topics: [/learner/rollout_request, /executor/rollout_result,
+               /executor/executed_trajectory, /camera/color/image_raw, /camera/depth/image_raw,
+               /camera/color/camera_info, /vision_reward/reward, /learner/progress,
+               /learner/policy_mean, /learner/omega]

@@ -1,0 +1,206 @@
+"""A learning session that hands out rollouts one at a time and persists every result.
+
+:class:`Learner` works in batches (``ask`` K samples, ``tell`` K rewards). On a robot the K
+rollouts of a batch take minutes, and any process may die in between, so the session:
+
+- turns the pending batch into K :class:`~drdmp_core._rollout_io.RolloutRequest` (ids
+  ``e<epoch>-k<index>``), handed out in order by :meth:`LearningSession.next_request`;
+- accepts each rollout's per-step rewards with :meth:`LearningSession.record`, rejecting
+  unknown ids and ignoring duplicates (no rollout is counted twice);
+- writes its checkpoint after every recorded rollout (the learner, with its pending batch and
+  random state, in ``learner.npz``; the rewards received so far in ``session.json``; both
+  written to a temporary file, flushed to disk and renamed), and calls ``tell`` when the batch
+  is complete.
+
+A session re-opened from its directory continues exactly where it stopped: the same pending
+samples, the rewards already received, the same random stream. If it died between writing the
+updated learner and clearing ``session.json``, the stale rewards (of an epoch the learner has
+already consumed) are recognised by their epoch number and dropped.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+from pathlib import Path
+
+import numpy as np
+
+from drdmp_core._learner import Learner
+from drdmp_core._rollout_io import RolloutRequest, dumps, make_requests, rollout_id
+from drdmp_core._validation import as_array
+
+__all__ = ["LearningSession", "UnknownRollout"]
+
+LEARNER_FILE = "learner.npz"
+SESSION_FILE = "session.json"
+_FORMAT = "drdmp-session/1"
+
+
+class UnknownRollout(ValueError):
+    """A result for a rollout id the session did not ask for (or no longer waits for)."""
+
+
+def _write_atomic(path: Path, text: str) -> None:
+    tmp = path.with_name(path.name + ".tmp")
+    with open(tmp, "w") as fh:
+        fh.write(text)
+        fh.flush()
+        os.fsync(fh.fileno())
+    tmp.replace(path)
+
+
+class LearningSession:
+    """Rollout-by-rollout driver of a :class:`Learner` with a checkpoint directory.
+
+    Parameters
+    ----------
+    learner : Learner
+    directory : path-like or None
+        Checkpoint directory (created); None keeps everything in memory.
+    """
+
+    def __init__(self, learner: Learner, directory=None) -> None:
+        self.learner = learner
+        self.directory = None if directory is None else Path(directory)
+        self._results: dict[str, dict] = {}
+        self._requests: list[RolloutRequest] = []
+        self.duplicates = 0
+        self._refresh()
+        if self.directory is not None:
+            self.directory.mkdir(parents=True, exist_ok=True)
+            self.save()
+
+    # ------------------------------------------------------------------ persistence
+    @classmethod
+    def open(cls, directory) -> LearningSession:
+        """Re-open a session from its checkpoint directory."""
+        directory = Path(directory)
+        path = directory / LEARNER_FILE
+        if not path.is_file():
+            raise FileNotFoundError(f"directory: no {LEARNER_FILE} in {directory}")
+        session = cls.__new__(cls)
+        session.learner = Learner.load(path)
+        session.directory = directory
+        session._results = {}
+        session.duplicates = 0
+        session._refresh()
+        spath = directory / SESSION_FILE
+        if spath.is_file():
+            state = json.loads(spath.read_text())
+            if state.get("format") != _FORMAT:
+                raise ValueError(f"{spath}: expected format {_FORMAT}, got {state.get('format')!r}")
+            if state["epoch"] == session.learner.epoch:
+                session._results = {k: {"r_t": np.asarray(v["r_t"], float), "info": v["info"]}
+                                    for k, v in state["results"].items()}
+        if len(session._results) == len(session._requests):  # died just before tell()
+            session._tell()
+        return session
+
+    @classmethod
+    def exists(cls, directory) -> bool:
+        """Whether ``directory`` holds a session checkpoint."""
+        return (Path(directory) / LEARNER_FILE).is_file()
+
+    def save(self) -> None:
+        """Write the checkpoint (no-op without a directory)."""
+        if self.directory is None:
+            return
+        self.learner.save(self.directory / LEARNER_FILE)
+        self._save_results()
+
+    def _save_results(self) -> None:
+        if self.directory is None:
+            return
+        state = {"format": _FORMAT, "epoch": self.learner.epoch,
+                 "results": {k: {"r_t": v["r_t"], "info": v["info"]}
+                             for k, v in self._results.items()}}
+        _write_atomic(self.directory / SESSION_FILE, dumps(state))
+
+    # ------------------------------------------------------------------ rollouts
+    def _refresh(self) -> None:
+        self._requests = make_requests(self.learner, self.learner.ask())
+
+    @property
+    def epoch(self) -> int:
+        """Updates done so far."""
+        return self.learner.epoch
+
+    @property
+    def requests(self) -> list[RolloutRequest]:
+        """The K requests of the current batch."""
+        return list(self._requests)
+
+    @property
+    def received(self) -> int:
+        """Rollouts of the current batch whose rewards were recorded."""
+        return len(self._results)
+
+    def is_pending(self, rid: str) -> bool:
+        """Whether ``rid`` is a rollout of the current batch still waiting for its rewards."""
+        return any(r.rollout_id == rid for r in self._requests) and rid not in self._results
+
+    def next_request(self) -> RolloutRequest:
+        """The first rollout of the current batch without a recorded result."""
+        for req in self._requests:
+            if req.rollout_id not in self._results:
+                return req
+        raise RuntimeError("every rollout of the batch is recorded")  # tell() ran: unreachable
+
+    def request(self, rid: str) -> RolloutRequest:
+        """The request with id ``rid`` of the current batch."""
+        for req in self._requests:
+            if req.rollout_id == rid:
+                return req
+        raise UnknownRollout(f"rollout_id: {rid!r} is not a rollout of update {self.epoch} "
+                             f"(expected {rollout_id(self.epoch, 0)} .. "
+                             f"{rollout_id(self.epoch, len(self._requests) - 1)})")
+
+    def record(self, rid: str, r_t, info: dict | None = None) -> dict | None:
+        """Record the per-step rewards of rollout ``rid`` and persist them.
+
+        Parameters
+        ----------
+        rid : str
+            A rollout id of the current batch.
+        r_t : array_like, shape (Nt,)
+            Per-step rewards (their sum is the return).
+        info : dict, optional
+            JSON-serialisable details kept with the rollout (reward terms, status, ...).
+
+        Returns
+        -------
+        update : dict or None
+            The learner's update info when this rollout completed the batch, else None (also
+            for a duplicate, which is counted in :attr:`duplicates` and otherwise ignored).
+
+        Raises
+        ------
+        UnknownRollout
+            ``rid`` is not a rollout of the current batch.
+        ValueError
+            ``r_t`` has the wrong shape or non-finite values.
+        """
+        self.request(rid)
+        if rid in self._results:
+            self.duplicates += 1
+            return None
+        r_t = as_array("r_t", r_t, shape=(self.learner.dmp.n_steps,), names=("Nt",))
+        self._results[rid] = {"r_t": r_t.copy(), "info": dict(info or {})}
+        self._save_results()
+        if len(self._results) == len(self._requests):
+            return self._tell()
+        return None
+
+    def _tell(self) -> dict:
+        R = np.stack([self._results[r.rollout_id]["r_t"] for r in self._requests])
+        update = self.learner.tell(R)
+        self._results = {}
+        self._refresh()
+        self.save()
+        return update
+
+    def results(self) -> dict[str, dict]:
+        """Rewards and details recorded so far in the current batch (copies)."""
+        return {k: {"r_t": v["r_t"].copy(), "info": dict(v["info"])}
+                for k, v in self._results.items()}

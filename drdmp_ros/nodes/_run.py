@@ -1,0 +1,78 @@
+"""Running a node until Ctrl-C, SIGTERM or until it says it is finished (shared by the nodes)."""
+
+from __future__ import annotations
+
+import signal
+import sys
+import traceback
+
+from drdmp_ros._env import ensure_ros_environment
+
+ensure_ros_environment()
+
+import rclpy  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+
+
+def spin_node(prog: str, factory, argv: list[str] | None = None) -> int:
+    """Create a node with ``factory()`` and spin it; return the process exit code.
+
+    The node may set ``node.exit_code`` (an int) to stop spinning (e.g. a learner that has
+    finished its epochs) and may define ``node.close()``, called before the node is destroyed.
+    A ``ValueError`` from ``factory`` (bad parameters) is printed as one line, exit code 2.
+    SIGINT and SIGTERM end the loop cleanly with exit code 0.
+    """
+    stop = {"signal": None}
+
+    def on_signal(signum, frame):
+        stop["signal"] = signum
+
+    rclpy.init(args=sys.argv if argv is None else [prog, *argv],
+               signal_handler_options=SignalHandlerOptions.NO)
+    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    code = 0
+    try:
+        try:
+            node = factory()
+        except (ValueError, FileNotFoundError) as exc:
+            print(f"{prog}: {exc}", file=sys.stderr, flush=True)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while stop["signal"] is None and rclpy.ok():
+            executor.spin_once(timeout_sec=0.05)
+            if getattr(node, "exit_code", None) is not None:
+                code = int(node.exit_code)
+                break
+        return code
+    except Exception:
+        traceback.print_exc()
+        return 1
+    finally:
+        if node is not None:
+            close = getattr(node, "close", None)
+            if close is not None:
+                close()
+            node.destroy_node()
+        for s, h in old.items():
+            signal.signal(s, h)
+        rclpy.try_shutdown()
+
+
+def guarded(node, counter: str = "errors"):
+    """Decorator for callbacks: log an unexpected exception, count it and keep the node running.
+
+    ``node`` must have an integer attribute named ``counter``.
+    """
+    def wrap(fn):
+        def callback(*args, **kwargs):
+            try:
+                return fn(*args, **kwargs)
+            except Exception as exc:
+                setattr(node, counter, getattr(node, counter) + 1)
+                node.get_logger().error(f"{fn.__name__}: unexpected {type(exc).__name__}: {exc}")
+                return None
+        return callback
+    return wrap

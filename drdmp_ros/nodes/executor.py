@@ -1,0 +1,267 @@
+"""Executor node: rollout request -> DMP -> IK -> safety envelope -> JointTrajectory per arm.
+
+For each rollout request of the learner (``request_topic``, JSON, docs/ros_stack.md) the node
+
+1. integrates the DMP, solves the IK and checks the safety envelope
+   (:func:`drdmp_core.tasks._cloth_stages.plan_rollout`): a trajectory outside the joint
+   position, velocity or acceleration limits is slowed down (``envelope_mode: scale``, up to
+   ``max_time_scale``) or rejected with its reason; nothing outside the limits is ever sent;
+2. checks that the robot (``/joint_states``) is at the trajectory's start (``start_tolerance``);
+3. publishes one trajectory_msgs/JointTrajectory per arm, on the topics a ros2_control
+   joint_trajectory_controller listens on, both stamped with the same start time;
+4. waits until joint states stamped at or after the trajectory's end have arrived for every
+   joint (or ``execution_timeout`` wall-clock seconds beyond the trajectory's duration:
+   status ``failed``). Stamps are ROS time: wall time on real robots, the simulator's /clock
+   with ``use_sim_time`` (the simulator runs faster than real time);
+5. publishes the executed trajectory (the joint states received, sample-and-hold over joints)
+   and the rollout result: status, reason, the per-step acceleration cost, timing.
+
+Requests already answered are answered again from a cache (the learner re-sends a request
+whose result it missed); a request arriving while another executes waits its turn.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from collections import OrderedDict
+
+import numpy as np
+
+from drdmp_ros._env import ensure_ros_environment
+
+ensure_ros_environment()
+
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint  # noqa: E402
+
+from drdmp_ros._msgs import (  # noqa: E402
+    joint_trajectory,
+    json_message,
+    ns_to_dict,
+    ns_to_time,
+    time_to_ns,
+)
+from drdmp_ros.nodes._params import param_reader  # noqa: E402
+from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
+
+REQUEST_QOS = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                         durability=DurabilityPolicy.TRANSIENT_LOCAL)
+RESULT_QOS = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+STATE_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class Executor(Node):
+    """See the module docstring; parameters are declared in ``__init__``."""
+
+    def __init__(self):
+        super().__init__("executor")
+        from drdmp_core._envelope import JointLimits
+        from drdmp_core.tasks._cloth import ClothFoldTask, ClothTaskConfig
+        from drdmp_core.tasks._cloth_stages import joint_limits
+
+        p = param_reader(self)
+        scene = p("scene_config", "", "dual-arm scene YAML ('' = config/dual_arm.yaml)")
+        self.request_topic = p("request_topic", "/learner/rollout_request", "rollout requests")
+        self.result_topic = p("result_topic", "/executor/rollout_result", "rollout results")
+        executed = p("executed_topic", "/executor/executed_trajectory",
+                     "executed joint trajectory of each rollout")
+        js_topic = p("joint_states_topic", "/joint_states", "sensor_msgs/JointState input")
+        topic_fmt = p("trajectory_topic_format",
+                      "/{arm}/joint_trajectory_controller/joint_trajectory",
+                      "per-arm JointTrajectory topic; {arm} is replaced by the arm name")
+        names = list(p("joint_names", [""], "robot joint names in scene order (14); [''] = "
+                       "the scene's names"))
+        self.mode = p("envelope_mode", "scale", "'scale' (slow down) or 'reject'")
+        self.max_time_scale = p("max_time_scale", 3.0, "largest slow-down of 'scale'")
+        acc = list(p("acceleration_limits", [10.0] * 7, "rad/s^2 per joint (7: both arms, or 14)"))
+        vel = list(p("velocity_limits", [0.0], "rad/s per joint (7 or 14); [0.0] = the URDF's"))
+        self.start_tol = p("start_tolerance", 0.05, "rad: largest start deviation accepted")
+        self.lead = p("start_lead", 0.1, "s between publishing and the trajectory's start")
+        self.timeout = p("execution_timeout", 20.0,
+                         "wall-clock s beyond the trajectory's duration before giving up")
+        if self.mode not in ("scale", "reject"):
+            raise ValueError(f"envelope_mode: expected 'scale' or 'reject', got {self.mode!r}")
+
+        self.task = ClothFoldTask(ClothTaskConfig(), scene_path=scene or None)
+        sc = self.task.scene
+        limits = joint_limits(sc, acc)
+        if vel != [0.0]:
+            v = np.asarray(vel, float)
+            v = np.tile(v, 2) if v.size * 2 == sc.nq else v
+            limits = JointLimits(limits.names, limits.lower, limits.upper, v, limits.acceleration)
+        self.limits = limits
+        self.names = tuple(sc.joint_names) if names == [""] else tuple(names)
+        if len(self.names) != sc.nq:
+            raise ValueError(f"joint_names: expected {sc.nq} names, got {len(self.names)}")
+        self.arms = [(a.name, np.asarray(a.q_idx)) for a in sc.arms]
+        self.task.start_configuration()  # solve the start IK now, not in the first rollout
+
+        self.cache: OrderedDict[str, dict] = OrderedDict()
+        self.queue: list[dict] = []
+        self.active = None  # the rollout being executed
+        self.latest = {}    # joint name -> (stamp_ns, position)
+        self.rejected = 0
+        self.errors = 0
+        self.executed = 0
+
+        self.pub_result = self.create_publisher(String, self.result_topic, RESULT_QOS)
+        self.pub_exec = self.create_publisher(JointTrajectory, executed, RESULT_QOS)
+        self.pub_arm = {arm: self.create_publisher(JointTrajectory, topic_fmt.format(arm=arm), 10)
+                        for arm, _ in self.arms}
+        self.create_subscription(String, self.request_topic, guarded(self)(self.on_request),
+                                 REQUEST_QOS)
+        self.create_subscription(JointState, js_topic, guarded(self)(self.on_joint_state),
+                                 STATE_QOS)
+        self.create_timer(0.05, guarded(self)(self.tick),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(
+            f"executor ready: arms {[a for a, _ in self.arms]}, envelope {self.mode}, "
+            f"acceleration limits {acc}")
+
+    # ------------------------------------------------------------------ inputs
+    def on_request(self, msg: String) -> None:
+        from drdmp_core._rollout_io import parse_request
+
+        try:
+            req = parse_request(msg.data)
+        except ValueError as exc:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected rollout request: {exc}")
+            return
+        rid = req.rollout_id
+        if rid in self.cache:
+            self.get_logger().info(f"{rid}: already executed, sending its result again")
+            self.pub_result.publish(json_message(self.cache[rid]))
+        elif (self.active is None or self.active["id"] != rid) and \
+                all(q.rollout_id != rid for q in self.queue):
+            self.queue.append(req)
+            self.tick()
+
+    def on_joint_state(self, msg: JointState) -> None:
+        if len(msg.name) != len(msg.position):
+            self.rejected += 1
+            self.get_logger().warning(
+                f"rejected joint state: {len(msg.name)} names but {len(msg.position)} positions")
+            return
+        stamp = time_to_ns(msg.header.stamp)
+        for n, q in zip(msg.name, msg.position, strict=False):
+            self.latest[n] = (stamp, float(q))
+        a = self.active
+        if a is not None and a.get("start") is not None and stamp >= a["start"]:
+            a["samples"].append((stamp, self._current()))
+            if stamp >= a["end"]:
+                self.tick()
+
+    def _current(self) -> np.ndarray | None:
+        if any(n not in self.latest for n in self.names):
+            return None
+        return np.array([self.latest[n][1] for n in self.names])
+
+    # ------------------------------------------------------------------ the rollout
+    def tick(self) -> None:
+        if self.active is None and self.queue:
+            self._begin(self.queue.pop(0))
+        a = self.active
+        if a is None:
+            return
+        waited = time.monotonic() - a["created"]
+        if a["start"] is None:  # waiting for joint states to know where the robot is
+            q = self._current()
+            if q is not None:
+                self._send(a, q)
+            elif waited > self.timeout:
+                self._finish(a, "failed", "no joint states received for every joint")
+            return
+        if all(n in self.latest and self.latest[n][0] >= a["end"] for n in self.names):
+            self._finish(a, "done", "")
+        elif waited > a["plan"].total_ns * 1e-9 + self.timeout:
+            self._finish(a, "failed", f"the robot did not report reaching the trajectory's end "
+                                      f"within {self.timeout:g} s")
+
+    def _begin(self, req) -> None:
+        from drdmp_core.tasks._cloth_stages import plan_rollout
+
+        plan = plan_rollout(self.task, req, self.limits, mode=self.mode,
+                            max_time_scale=self.max_time_scale)
+        self.active = {"id": req.rollout_id, "plan": plan, "created": time.monotonic(),
+                       "start": None,
+                       "end": None, "samples": []}
+        if plan.status == "rejected":
+            self._finish(self.active, "rejected", plan.reason)
+        elif plan.time_scale > 1.0:
+            self.get_logger().info(f"{req.rollout_id}: slowed down x{plan.time_scale:.3f} to "
+                                   f"stay within the joint limits")
+
+    def _send(self, a, q_now: np.ndarray) -> None:
+        plan = a["plan"]
+        if plan.status != "done" or plan.acc_t is None:  # never send what the envelope refused
+            self._finish(a, "rejected", plan.reason or "not admissible")
+            return
+        dev = np.abs(q_now - plan.q[0])
+        if dev.max() > self.start_tol:
+            j = int(np.argmax(dev))
+            self._finish(a, "failed", f"the robot is not at the trajectory's start: joint "
+                                      f"{self.names[j]} is {dev[j]:.3f} rad away "
+                                      f"(start_tolerance {self.start_tol:g})")
+            return
+        from drdmp_core._envelope import finite_differences
+
+        start = self.get_clock().now().nanoseconds + int(self.lead * 1e9)
+        a["start"], a["end"] = start, start + plan.total_ns
+        qd, _ = finite_differences(plan.q, plan.dt)
+        for arm, idx in self.arms:
+            self.pub_arm[arm].publish(joint_trajectory([self.names[i] for i in idx], plan.q[:, idx],
+                                                       plan.total_ns, start, qd[:, idx]))
+
+    def _finish(self, a, status: str, reason: str) -> None:
+        self.active = None  # first: whatever happens below, this rollout is over
+        plan = a["plan"]
+        result = {"rollout_id": a["id"], "status": status, "reason": reason,
+                  "acc_t": plan.acc_t if status == "done" else None,
+                  "time_scale": plan.time_scale, "dt": plan.dt, "total_ns": plan.total_ns,
+                  "ik_residual": plan.ik_residual,
+                  "start_stamp": None if a["start"] is None else ns_to_dict(a["start"]),
+                  "end_stamp": None if a["end"] is None else ns_to_dict(a["end"]),
+                  "joint_states": len(a["samples"])}
+        if a["samples"]:
+            self.pub_exec.publish(self._executed(a))
+        if status == "done":
+            self.executed += 1
+            err = np.abs(a["samples"][-1][1] - plan.q[-1]).max() if a["samples"] else float("nan")
+            result["final_error"] = float(err)
+        if status != "failed":  # failures are not cached: a re-sent request is tried again
+            self.cache[a["id"]] = result
+            while len(self.cache) > 200:
+                self.cache.popitem(last=False)
+        text = f"{a['id']}: {status}" + (f" ({reason})" if reason else "")
+        if status == "done":  # (an rclpy call site must keep one severity)
+            self.get_logger().info(text)
+        else:
+            self.get_logger().warning(text)
+        self.pub_result.publish(json_message(result))
+
+    def _executed(self, a) -> JointTrajectory:
+        msg = JointTrajectory()
+        msg.header.stamp = ns_to_time(a["start"])
+        msg.joint_names = list(self.names)
+        for stamp, q in a["samples"]:
+            if q is None:
+                continue
+            pt = JointTrajectoryPoint(positions=q.tolist())
+            pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(stamp - a["start"],
+                                                                        1_000_000_000)
+            msg.points.append(pt)
+        return msg
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node("executor", Executor, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,238 @@
+"""Simulated two-WAM backend: what the real arms, grippers, garment and camera would do.
+
+The node stands in for two ros2_control joint_trajectory_controllers and an RGB-D camera:
+
+- subscribes trajectory_msgs/JointTrajectory on ``/<arm>/joint_trajectory_controller/
+  joint_trajectory`` for each arm; the two arms' trajectories of a rollout carry the same
+  header.stamp (their common start) and are executed together; an arm without a trajectory
+  within ``pair_timeout`` holds its position;
+- simulates the episode with drdmp_core (:func:`drdmp_core.tasks._cloth_stages.
+  simulate_episode`: computed-torque tracking at 500 Hz, the garment held, released and
+  settled, the rooftop camera), seeded from ``seed`` and the commanded trajectory;
+- publishes ``/joint_states`` at ``joint_state_rate`` over the motion, then the colour (rgb8)
+  and depth (32FC1 m, or 16UC1 mm with ``depth_encoding``) images and the CameraInfo, stamped
+  when the garment has settled, with transient-local durability (a late subscriber gets the
+  last pair);
+- owns the simulated time: it publishes ``/clock`` (the other nodes run with
+  ``use_sim_time``), advancing with the wall clock while idle and jumping over each episode,
+  which is simulated as fast as the computer allows;
+- services ``~/reset`` (std_srvs/Trigger: arms back to the start configuration, garment
+  discarded) and ``/scene_ready`` (std_srvs/Trigger, what a human answers on the real set-up:
+  the scene is reset and ready for the next rollout).
+
+Trajectories are rejected with a logged reason (and nothing moves) when their joint names or
+counts are wrong, they hold NaN, their points are not equally spaced from time 0, they leave
+the joint limits, or they do not start within ``start_tolerance`` of the arms' position.
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+
+import numpy as np
+
+from drdmp_ros._env import ensure_ros_environment
+
+ensure_ros_environment()
+
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rosgraph_msgs.msg import Clock as ClockMsg  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image, JointState  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from drdmp_ros._msgs import joint_state, ns_to_time, point_times_ns, trajectory_arrays  # noqa: E402
+from drdmp_ros.nodes._params import param_reader  # noqa: E402
+from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
+
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+STATE_QOS = QoSProfile(depth=2000, reliability=ReliabilityPolicy.RELIABLE)
+
+
+class SimBackend(Node):
+    """See the module docstring; parameters are declared in ``__init__``."""
+
+    def __init__(self):
+        super().__init__("sim_backend")
+        from drdmp_core.tasks._cloth import ClothFoldTask, ClothTaskConfig
+
+        p = param_reader(self)
+        scene = p("scene_config", "", "dual-arm scene YAML ('' = config/dual_arm.yaml)")
+        self.seed = p("seed", 0, "seed of the garment perturbations and camera noise")
+        topic_fmt = p("trajectory_topic_format",
+                      "/{arm}/joint_trajectory_controller/joint_trajectory",
+                      "per-arm JointTrajectory topic; {arm} is replaced by the arm name")
+        js_topic = p("joint_states_topic", "/joint_states", "JointState output")
+        self.js_rate = p("joint_state_rate", 100.0, "Hz of /joint_states during a motion")
+        idle_rate = p("idle_rate", 20.0, "Hz of /clock and /joint_states while idle")
+        color = p("color_topic", "/camera/color/image_raw", "colour image output (rgb8)")
+        depth = p("depth_topic", "/camera/depth/image_raw", "depth image output")
+        info = p("camera_info_topic", "/camera/color/camera_info", "CameraInfo output")
+        self.depth_encoding = p("depth_encoding", "32FC1", "'32FC1' (m) or '16UC1' (mm)")
+        self.pair_timeout = p("pair_timeout", 0.5, "s to wait for the other arm's trajectory")
+        self.start_tol = p("start_tolerance", 0.05, "rad: largest start deviation accepted")
+        self.publish_clock = p("publish_clock", True, "publish /clock (simulated time)")
+        if self.depth_encoding not in ("32FC1", "16UC1"):
+            raise ValueError(f"depth_encoding: expected '32FC1' or '16UC1', got "
+                             f"{self.depth_encoding!r}")
+
+        self.task = ClothFoldTask(ClothTaskConfig(), scene_path=scene or None)
+        sc = self.task.scene
+        self.names = tuple(sc.joint_names)
+        self.arms = {a.name: (tuple(a.joint_names), np.asarray(a.q_idx)) for a in sc.arms}
+        self.lower, self.upper = sc.lower, sc.upper
+        self.q_start = self.task.start_configuration().copy()
+        self.q = self.q_start.copy()
+        self.pending: dict[str, tuple] = {}
+        self.rejected = 0
+        self.errors = 0
+        self.episodes = 0
+        self._wall0 = time.monotonic()
+        self.sim_ns = self.get_clock().now().nanoseconds  # the simulated clock starts now
+        self._idle_from = (time.monotonic(), self.sim_ns)
+
+        self.pub_js = self.create_publisher(JointState, js_topic, STATE_QOS)
+        self.pub_clock = self.create_publisher(ClockMsg, "/clock", 10)
+        self.pub_color = self.create_publisher(Image, color, LATCHED)
+        self.pub_depth = self.create_publisher(Image, depth, LATCHED)
+        self.pub_info = self.create_publisher(CameraInfo, info, LATCHED)
+        for arm in self.arms:
+            self.create_subscription(JointTrajectory, topic_fmt.format(arm=arm),
+                                     guarded(self)(self._on_trajectory(arm)), 10)
+        self.create_service(Trigger, "~/reset", guarded(self)(self.on_reset))
+        self.create_service(Trigger, "/scene_ready", guarded(self)(self.on_scene_ready))
+        self.create_timer(1.0 / idle_rate, guarded(self)(self.tick),
+                          clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.get_logger().info(f"sim_backend ready: arms {list(self.arms)}, seed {self.seed}")
+
+    # ------------------------------------------------------------------ time
+    def _now(self) -> int:
+        """Simulated time (ns): advances with the wall clock while idle."""
+        w0, s0 = self._idle_from
+        return max(self.sim_ns, s0 + int((time.monotonic() - w0) * 1e9))
+
+    def _set_time(self, ns: int) -> None:
+        self.sim_ns = max(int(ns), self._now())
+        self._idle_from = (time.monotonic(), self.sim_ns)
+        if self.publish_clock:
+            self.pub_clock.publish(ClockMsg(clock=ns_to_time(self.sim_ns)))
+
+    def tick(self) -> None:
+        self._set_time(self._now())
+        self.pub_js.publish(joint_state(self.names, self.q, np.zeros_like(self.q), self.sim_ns))
+        for _arm, (_stamp, _, _, received) in list(self.pending.items()):
+            if time.monotonic() - received > self.pair_timeout:
+                self._execute()
+                break
+
+    # ------------------------------------------------------------------ services
+    def on_reset(self, request, response):
+        self.q = self.q_start.copy()
+        self.pending.clear()
+        response.success, response.message = True, "arms at the start configuration"
+        return response
+
+    def on_scene_ready(self, request, response):
+        self.on_reset(request, response)
+        response.message = "simulated scene reset: arms at the start, a fresh garment"
+        return response
+
+    # ------------------------------------------------------------------ trajectories
+    def _on_trajectory(self, arm: str):
+        names, idx = self.arms[arm]
+
+        def on_trajectory(msg: JointTrajectory) -> None:
+            try:
+                q, t = trajectory_arrays(msg, names)
+                if t[0] != 0:
+                    raise ValueError("the first point must be at time_from_start 0")
+                if np.abs(t - point_times_ns(t[-1], t.size)).max() > 1000:
+                    raise ValueError("points must be equally spaced in time (within 1 us)")
+                lo, hi = self.lower[idx], self.upper[idx]
+                if np.any(q < lo) or np.any(q > hi):
+                    raise ValueError("positions outside the joint limits")
+                dev = np.abs(q[0] - self.q[idx]).max()
+                if dev > self.start_tol:
+                    raise ValueError(f"the trajectory starts {dev:.3f} rad away from the arm's "
+                                     f"position (start_tolerance {self.start_tol:g})")
+            except ValueError as exc:
+                self.rejected += 1
+                self.get_logger().warning(f"rejected trajectory for {arm}: {exc}")
+                return
+            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            # the motion starts at its stamp, or on arrival if that is already past
+            self.pending[arm] = (max(stamp, self._now()), q, t, time.monotonic())
+            stamps = {v[0] for v in self.pending.values()}
+            if len(self.pending) == len(self.arms) and len(stamps) == 1:
+                self._execute()
+            elif len(stamps) > 1:  # an older trajectory of the other arm: drop it
+                self.pending = {arm: self.pending[arm]}
+
+        return on_trajectory
+
+    def _execute(self) -> None:
+        from drdmp_core._rollout_io import step_from_ns
+        from drdmp_core.tasks._cloth_stages import simulate_episode
+
+        pend, self.pending = self.pending, {}
+        stamp, _, t, _ = next(iter(pend.values()))
+        Q = np.repeat(self.q[None], t.size, axis=0)
+        for arm, (_, q, t_arm, _) in pend.items():
+            if t_arm.size != t.size or t_arm[-1] != t[-1]:
+                self.rejected += 1
+                self.get_logger().warning(f"rejected rollout: the arms' trajectories differ in "
+                                          f"timing ({t.size} vs {t_arm.size} points)")
+                return
+            Q[:, self.arms[arm][1]] = q
+        dt = step_from_ns(t[-1], t.size)
+        t0 = time.perf_counter()
+        ep = simulate_episode(self.task, Q, dt, self.seed)
+        wall = time.perf_counter() - t0
+        start = stamp
+        tr = ep.tracking
+        step = max(1, round(1.0 / (self.js_rate * tr.dt)))
+        total = int(t[-1])
+        keep = [k for k in range(0, tr.t.size, step) if tr.t[k] * 1e9 < total]
+        for k in keep:
+            self._publish_state(start + round(tr.t[k] * 1e9), tr.q[k], tr.qd[k])
+        k_end = int(np.argmin(np.abs(tr.t * 1e9 - total)))
+        self._publish_state(start + total, tr.q[k_end], tr.qd[k_end])
+        self.q = tr.q[k_end].copy()
+        shot = start + total + round(self.task.config.settle_time * 1e9)
+        self._set_time(shot)
+        self._publish_images(ep, shot)
+        self.episodes += 1
+        self.get_logger().info(f"episode {self.episodes}: {t.size} points over {total / 1e9:.3f} s "
+                               f"simulated in {wall:.2f} s; tracking error "
+                               f"{tr.error_max.max():.4f} rad")
+
+    def _publish_state(self, stamp: int, q, qd) -> None:
+        self._set_time(stamp)
+        self.pub_js.publish(joint_state(self.names, q, qd, stamp))
+
+    def _publish_images(self, ep, stamp: int) -> None:
+        from drdmp_ros._images import array_to_image, camera_info_from_K
+
+        cam = self.task.camera
+        frame = cam.params.frame_id
+        when = ns_to_time(stamp)
+        if self.depth_encoding == "16UC1":
+            depth = np.clip(np.rint(ep.depth * 1000.0), 0, 65535).astype(np.uint16)
+        else:
+            depth = ep.depth
+        self.pub_info.publish(camera_info_from_K(cam.K, ep.rgb.shape[1], ep.rgb.shape[0], frame,
+                                                 when))
+        self.pub_depth.publish(array_to_image(depth, self.depth_encoding, when, frame))
+        self.pub_color.publish(array_to_image(ep.rgb, "rgb8", when, frame))
+
+
+def main(args: list[str] | None = None) -> int:
+    return spin_node("sim_backend", SimBackend, args)
+
+
+if __name__ == "__main__":
+    sys.exit(main())

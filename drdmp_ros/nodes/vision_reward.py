@@ -1,0 +1,261 @@
+"""vision_reward node: scores the colour + depth image pair after each rollout (Eqs. 29-30).
+
+``python -m drdmp_ros.nodes.vision_reward [--ros-args -p name:=value ...]``. Colour (rgb8, bgr8)
+and depth (32FC1 m, 16UC1 mm) images are paired by stamp (within ``sync_slop`` s, the last
+``buffer_size`` pairs kept). A request on /learner/score_request takes the first pair stamped at
+or after ``after + settle_delay``, waiting for it and a CameraInfo up to ``request_timeout`` s,
+and is answered on /vision_reward/reward (docs/ros_stack.md) with drdmp_core's vision_reward.
+Results are cached by rollout id (a repeat is re-published; timeouts are not cached). Bad input
+is logged, counted in ``rejected`` and dropped; the node keeps running.
+"""
+
+from __future__ import annotations
+
+import bisect
+import json
+import logging
+import math
+import signal
+import sys
+import time
+import traceback
+import warnings
+from collections import OrderedDict
+
+from drdmp_ros._env import ensure_ros_environment
+
+ensure_ros_environment()
+
+import rclpy  # noqa: E402
+from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.exceptions import ParameterException  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rclpy.utilities import remove_ros_args  # noqa: E402
+from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+
+from drdmp_core._vision import depth_from_16uc1, load_vision_params, vision_reward  # noqa: E402
+from drdmp_ros import _images as im  # noqa: E402
+from drdmp_ros.nodes._params import param_reader  # noqa: E402
+
+NODE_NAME = "vision_reward"
+REQUEST_TOPIC = "/learner/score_request"
+REWARD_TOPIC = "/vision_reward/reward"
+CACHE_SIZE = 100
+
+
+def image_qos(reliability: str, durability: str) -> QoSProfile:
+    """Subscription QoS of the camera topics ("reliable"/"best_effort", "volatile"/
+    "transient_local"; transient local needs a transient-local publisher, as sim_backend's)."""
+    rel = {"reliable": ReliabilityPolicy.RELIABLE, "best_effort": ReliabilityPolicy.BEST_EFFORT}
+    dur = {"volatile": DurabilityPolicy.VOLATILE,
+           "transient_local": DurabilityPolicy.TRANSIENT_LOCAL}
+    if reliability not in rel or durability not in dur:
+        raise ValueError(f"image_reliability, image_durability: expected one of {list(rel)} and "
+                         f"{list(dur)}, got {reliability!r}, {durability!r}")
+    return QoSProfile(history=HistoryPolicy.KEEP_LAST, depth=10, reliability=rel[reliability],
+                      durability=dur[durability])
+
+
+class VisionRewardNode(Node):
+    """Pairs colour and depth images by stamp and answers score requests (module docstring)."""
+
+    def __init__(self) -> None:
+        super().__init__(NODE_NAME)
+        param = param_reader(self)
+        color = param("color_topic", "/camera/color/image_raw", "colour image (rgb8 or bgr8)")
+        depth = param("depth_topic", "/camera/depth/image_raw", "depth image (32FC1 or 16UC1)")
+        info = param("camera_info_topic", "/camera/color/camera_info", "CameraInfo of the images")
+        self.slop_ns = round(1e9 * param("sync_slop", 0.02, "max colour/depth stamp gap (s)"))
+        self.buffer_size = param("buffer_size", 30, "image pairs (and unpaired images) kept")
+        self.settle_ns = round(1e9 * param("settle_delay", 0.0, "s after 'after' to skip"))
+        config = param("vision_config", "", "vision reward YAML ('' = drdmp_core's default)")
+        self.timeout = param("request_timeout", 120.0, "s a request waits for an image pair")
+        qos = image_qos(param("image_reliability", "reliable", "reliable | best_effort"),
+                        param("image_durability", "volatile", "volatile | transient_local "
+                              "(gets the last pair of a transient-local publisher on start)"))
+        checks = {"sync_slop": self.slop_ns >= 0, "settle_delay": self.settle_ns >= 0,
+                  "buffer_size": self.buffer_size >= 1, "request_timeout": self.timeout > 0}
+        for name in (n for n, ok in checks.items() if not ok):
+            raise ValueError(f"{name}: expected > 0 (>= 0 for the delays), got "
+                             f"{self.get_parameter(name).value}")
+        self.params = load_vision_params(config or None)
+        self.rejected = 0
+        self.K = self.info_size = None
+        self.unpaired = {"colour": [], "depth": []}  # [(stamp_ns, array)]
+        self.pairs: list = []  # sorted by stamp: (stamp_ns, rgb (H, W, 3), depth_m (H, W))
+        self.pending: OrderedDict[str, tuple[int, float, dict]] = OrderedDict()
+        self.cache: OrderedDict[str, str] = OrderedDict()
+        self.pub = self.create_publisher(String, REWARD_TOPIC, 10)
+        g = self._guard
+        for kind, topic in (("colour", color), ("depth", depth)):
+            cb = g(lambda m, kind=kind: self._on_image(kind, m), kind)
+            self.create_subscription(Image, topic, cb, qos)
+        self.create_subscription(CameraInfo, info, g(self._on_info, "CameraInfo"), qos)
+        self.create_subscription(String, REQUEST_TOPIC, g(self._on_request, "request"), 10)
+        steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
+        self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
+        vlog = logging.getLogger("drdmp_core._vision")  # VisionWarning goes to the ROS log
+        vlog.addHandler(logging.NullHandler())  # (see _score): drop its logging duplicate
+        vlog.propagate = False
+        self.get_logger().info(f"pairing {color} + {depth}, K from {info}")
+
+    def _guard(self, fn, what: str):
+        def call(*args):
+            try:
+                fn(*args)
+            except Exception as exc:  # keep running whatever a message does to us
+                self.get_logger().error(f"unexpected {type(exc).__name__} in the {what} "
+                                        f"callback: {exc}\n{traceback.format_exc()}")
+        return call
+
+    def _reject(self, reason: str) -> None:
+        self.rejected += 1
+        self.get_logger().warning(f"rejected ({self.rejected} so far): {reason}")
+
+    def _on_image(self, kind: str, msg: Image) -> None:
+        ok = ("rgb8", "bgr8") if kind == "colour" else ("32FC1", "16UC1")
+        stamp = im.stamp_to_ns(msg.header.stamp)
+        try:
+            if msg.encoding not in ok:
+                raise ValueError(f"encoding {msg.encoding!r}, expected one of {ok}")
+            arr, enc = im.image_to_array(msg)  # ValueError on malformed sizes or data
+        except ValueError as exc:
+            self._reject(f"{kind} image at {stamp} ns: {exc}")
+            return
+        other = self.unpaired["depth" if kind == "colour" else "colour"]
+        near = [i for i, e in enumerate(other) if abs(e[0] - stamp) <= self.slop_ns]
+        arr = depth_from_16uc1(arr) if enc == "16UC1" else arr
+        if not near:
+            self.unpaired[kind] = [*self.unpaired[kind], (stamp, arr)][-self.buffer_size :]
+            return
+        match = other.pop(min(near, key=lambda i: abs(other[i][0] - stamp)))  # the closest
+        t, rgb, dep = (stamp, arr, match[1]) if kind == "colour" else (*match, arr)
+        if rgb.shape[:2] != dep.shape:
+            self._reject(f"image pair at {t} ns: colour {rgb.shape[1]}x{rgb.shape[0]} and depth "
+                         f"{dep.shape[1]}x{dep.shape[0]} differ in size")
+        elif self._fits_info((t, rgb, dep)):
+            bisect.insort(self.pairs, (t, rgb, dep), key=lambda p: p[0])
+            del self.pairs[: -self.buffer_size]
+            self._serve()
+
+    def _fits_info(self, pair) -> bool:
+        """Whether a pair has the CameraInfo's size (True while no CameraInfo has arrived)."""
+        (h, w), size = pair[1].shape[:2], self.info_size
+        if size is None or (h, w) == size:
+            return True
+        self._reject(f"image pair at {pair[0]} ns: size {w}x{h} differs from the CameraInfo's "
+                     f"{size[1]}x{size[0]}")
+        return False
+
+    def _on_info(self, msg: CameraInfo) -> None:
+        try:
+            K = im.K_from_camera_info(msg)
+        except ValueError as exc:
+            self._reject(f"CameraInfo: {exc}")
+            return
+        if self.K is None:
+            self.get_logger().info(f"CameraInfo {msg.width}x{msg.height}, K = {K.tolist()}")
+        self.K, self.info_size = K, (int(msg.height), int(msg.width))
+        self.pairs = [p for p in self.pairs if self._fits_info(p)]
+        self._serve()
+
+    def _on_request(self, msg: String) -> None:
+        try:
+            req = json.loads(msg.data)
+            if not (isinstance(req, dict) and isinstance(req.get("rollout_id"), str)) or (
+                    "after" not in req):
+                raise ValueError("expected an object with a string 'rollout_id' and 'after'")
+            rid, after = req["rollout_id"], im.dict_to_stamp(req["after"])
+        except ValueError as exc:  # json.JSONDecodeError is a ValueError
+            self._reject(f"score request {msg.data[:200]!r}: {exc}")
+            return
+        if rid in self.cache:
+            self.get_logger().info(f"re-publishing the cached result of {rid}")
+            self.pub.publish(String(data=self.cache[rid]))
+        elif rid not in self.pending:
+            t = im.stamp_to_ns(after) + self.settle_ns
+            self.pending[rid] = (t, time.monotonic() + self.timeout, im.stamp_to_dict(after))
+            self._serve()
+
+    def _serve(self) -> None:
+        """Answer every pending request that has its image pair (or has timed out)."""
+        for rid, (t, deadline, after) in list(self.pending.items()):
+            i = bisect.bisect_left(self.pairs, t, key=lambda p: p[0])
+            if self.K is not None and i < len(self.pairs):
+                del self.pending[rid]
+                self._score(rid, self.pairs[i])
+            elif time.monotonic() > deadline:
+                del self.pending[rid]
+                why = "no CameraInfo" if self.K is None else "no image pair"
+                self.get_logger().warning(f"{rid}: {why} within {self.timeout} s")
+                p, nan = self.params.penalty_max, math.nan
+                self._publish(rid, (p, p, nan, nan, nan), False, f"{why} after {after['sec']}."
+                              f"{after['nanosec']:09d} s + settle_delay {self.settle_ns / 1e9} s "
+                              f"within request_timeout {self.timeout} s", None)
+
+    def _score(self, rid: str, pair) -> None:
+        t, rgb, dep = pair
+        t0 = time.perf_counter()
+        with warnings.catch_warnings(record=True) as caught:
+            warnings.simplefilter("always")
+            r = vision_reward(rgb, dep, self.K, self.params)
+        ms = 1e3 * (time.perf_counter() - t0)
+        for w in caught:
+            self.get_logger().warning(f"{rid}: {w.category.__name__}: {w.message}")
+        terms = (r.R_color, r.R_depth, r.a, r.b, r.ratio)
+        stamp = im.stamp_to_dict(im.ns_to_stamp(t))
+        self.cache[rid] = self._publish(rid, terms, r.valid, r.message, stamp)
+        while len(self.cache) > CACHE_SIZE:
+            self.cache.popitem(last=False)
+        self.get_logger().info(f"scored {rid}: R_color={r.R_color:.6g} R_depth={r.R_depth:.6g} "
+                               f"a={r.a:.4g} b={r.b:.4g} valid={r.valid} (image {t} ns, "
+                               f"{ms:.1f} ms)")
+
+    def _publish(self, rid, terms: tuple, valid: bool, message: str, stamp) -> str:
+        """Publish (R_color, R_depth, a, b, ratio) ``terms``, NaN as null; return the JSON."""
+        nums = [float(x) if math.isfinite(x) else None for x in terms]
+        out = dict(zip(("R_color", "R_depth", "a", "b", "ratio"), nums, strict=True))
+        data = json.dumps({"rollout_id": rid, **out, "valid": bool(valid), "message": message,
+                           "image_stamp": stamp})
+        self.pub.publish(String(data=data))
+        return data
+
+
+def main(args: list[str] | None = None) -> int:
+    """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 2 on bad parameters or options."""
+    argv = list(sys.argv if args is None else [NODE_NAME, *args])
+    if extra := remove_ros_args(argv)[1:]:
+        print(f"vision_reward: unexpected {extra}; use --ros-args -p NAME:=VALUE", file=sys.stderr)
+        return 2
+    stop = []
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
+    old = {s: signal.signal(s, lambda signum, frame: stop.append(signum))
+           for s in (signal.SIGINT, signal.SIGTERM)}
+    node = None
+    try:
+        try:
+            node = VisionRewardNode()
+        except (ValueError, ParameterException) as exc:
+            print(f"vision_reward: {exc}", file=sys.stderr)
+            return 2
+        executor = SingleThreadedExecutor()
+        executor.add_node(node)
+        while not stop and rclpy.ok():
+            executor.spin_once(timeout_sec=0.1)
+        node.get_logger().info(f"stopping on {signal.Signals(stop[0]).name if stop else 'shutdown'}"
+                               f"; {len(node.cache)} results cached, {node.rejected} rejected")
+        return 0
+    finally:
+        if node is not None:
+            node.destroy_node()
+        for s, h in old.items():
+            signal.signal(s, h)
+        rclpy.try_shutdown()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
