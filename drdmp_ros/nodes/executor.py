@@ -170,12 +170,14 @@ class Executor(Node):
         if a is None:
             return
         waited = time.monotonic() - a["created"]
-        if a["start"] is None:  # waiting for joint states to know where the robot is
+        if a["start"] is None:  # waiting for joint states and for the arms' controllers
             q = self._current()
-            if q is not None:
+            deaf = [arm for arm, pub in self.pub_arm.items() if pub.get_subscription_count() == 0]
+            if q is not None and not deaf:
                 self._send(a, q)
             elif waited > self.timeout:
-                self._finish(a, "failed", "no joint states received for every joint")
+                self._finish(a, "failed", f"no controller subscribed for {deaf}" if deaf else
+                             "no joint states received for every joint")
             return
         if all(n in self.latest and self.latest[n][0] >= a["end"] for n in self.names):
             self._finish(a, "done", "")

@@ -124,7 +124,7 @@ class SimBackend(Node):
     def tick(self) -> None:
         self._set_time(self._now())
         self.pub_js.publish(joint_state(self.names, self.q, np.zeros_like(self.q), self.sim_ns))
-        for _arm, (_stamp, _, _, received) in list(self.pending.items()):
+        for _, _, _, received, _ in list(self.pending.values()):
             if time.monotonic() - received > self.pair_timeout:
                 self._execute()
                 break
@@ -164,8 +164,7 @@ class SimBackend(Node):
                 self.get_logger().warning(f"rejected trajectory for {arm}: {exc}")
                 return
             stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
-            # the motion starts at its stamp, or on arrival if that is already past
-            self.pending[arm] = (max(stamp, self._now()), q, t, time.monotonic())
+            self.pending[arm] = (stamp, q, t, time.monotonic(), self._now())
             stamps = {v[0] for v in self.pending.values()}
             if len(self.pending) == len(self.arms) and len(stamps) == 1:
                 self._execute()
@@ -179,9 +178,13 @@ class SimBackend(Node):
         from drdmp_core.tasks._cloth_stages import simulate_episode
 
         pend, self.pending = self.pending, {}
-        stamp, _, t, _ = next(iter(pend.values()))
+        stamp, _, t, _, arrived = next(iter(pend.values()))
+        if len(pend) < len(self.arms):
+            self.get_logger().warning(
+                f"only {sorted(pend)} received a trajectory within {self.pair_timeout:g} s; "
+                f"{sorted(set(self.arms) - set(pend))} hold their position")
         Q = np.repeat(self.q[None], t.size, axis=0)
-        for arm, (_, q, t_arm, _) in pend.items():
+        for arm, (_, q, t_arm, _, _) in pend.items():
             if t_arm.size != t.size or t_arm[-1] != t[-1]:
                 self.rejected += 1
                 self.get_logger().warning(f"rejected rollout: the arms' trajectories differ in "
@@ -192,7 +195,7 @@ class SimBackend(Node):
         t0 = time.perf_counter()
         ep = simulate_episode(self.task, Q, dt, self.seed)
         wall = time.perf_counter() - t0
-        start = stamp
+        start = max(stamp, arrived)  # the motion starts at its stamp, or on arrival if later
         tr = ep.tracking
         step = max(1, round(1.0 / (self.js_rate * tr.dt)))
         total = int(t[-1])
