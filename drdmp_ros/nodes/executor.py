@@ -6,7 +6,8 @@ For each rollout request of the learner (``request_topic``, JSON, docs/ros_stack
    (:func:`drdmp_core.tasks._cloth_stages.plan_rollout`): a trajectory outside the joint
    position, velocity or acceleration limits is slowed down (``envelope_mode: scale``, up to
    ``max_time_scale``) or rejected with its reason; nothing outside the limits is ever sent;
-2. checks that the robot (``/joint_states``) is at the trajectory's start (``start_tolerance``);
+2. checks that the robot (``/joint_states``) is at the trajectory's start (``start_tolerance``,
+   waiting up to ``start_wait`` for joint states that say so; otherwise status ``failed``);
 3. publishes one trajectory_msgs/JointTrajectory per arm, on the topics a ros2_control
    joint_trajectory_controller listens on, both stamped with the same start time;
 4. waits until joint states stamped at or after the trajectory's end have arrived for every
@@ -81,6 +82,8 @@ class Executor(Node):
         acc = list(p("acceleration_limits", [10.0] * 7, "rad/s^2 per joint (7: both arms, or 14)"))
         vel = list(p("velocity_limits", [0.0], "rad/s per joint (7 or 14); [0.0] = the URDF's"))
         self.start_tol = p("start_tolerance", 0.05, "rad: largest start deviation accepted")
+        self.start_wait = p("start_wait", 2.0, "s to wait for joint states at the start before "
+                            "reporting that the robot is elsewhere")
         self.lead = p("start_lead", 0.1, "s between publishing and the trajectory's start")
         self.timeout = p("execution_timeout", 20.0,
                          "wall-clock s beyond the trajectory's duration before giving up")
@@ -174,7 +177,9 @@ class Executor(Node):
             q = self._current()
             deaf = [arm for arm, pub in self.pub_arm.items() if pub.get_subscription_count() == 0]
             if q is not None and not deaf:
-                self._send(a, q)
+                dev = np.abs(q - a["plan"].q[0])
+                if dev.max() <= self.start_tol or waited > self.start_wait:
+                    self._send(a, q, dev)
             elif waited > self.timeout:
                 self._finish(a, "failed", f"no controller subscribed for {deaf}" if deaf else
                              "no joint states received for every joint")
@@ -199,12 +204,11 @@ class Executor(Node):
             self.get_logger().info(f"{req.rollout_id}: slowed down x{plan.time_scale:.3f} to "
                                    f"stay within the joint limits")
 
-    def _send(self, a, q_now: np.ndarray) -> None:
+    def _send(self, a, q_now: np.ndarray, dev: np.ndarray) -> None:
         plan = a["plan"]
         if plan.status != "done" or plan.acc_t is None:  # never send what the envelope refused
             self._finish(a, "rejected", plan.reason or "not admissible")
             return
-        dev = np.abs(q_now - plan.q[0])
         if dev.max() > self.start_tol:
             j = int(np.argmax(dev))
             self._finish(a, "failed", f"the robot is not at the trajectory's start: joint "

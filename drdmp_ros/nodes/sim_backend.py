@@ -133,6 +133,7 @@ class SimBackend(Node):
     def on_reset(self, request, response):
         self.q = self.q_start.copy()
         self.pending.clear()
+        self.tick()  # the new state goes out before the answer
         response.success, response.message = True, "arms at the start configuration"
         return response
 

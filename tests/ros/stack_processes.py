@@ -1,0 +1,94 @@
+"""Starting the stack's nodes as separate processes in the tests, and watching their output."""
+
+from __future__ import annotations
+
+import re
+import signal
+import subprocess
+import sys
+import threading
+import time
+from pathlib import Path
+
+from conftest import REPO
+
+from drdmp_ros._env import ros_environment
+from drdmp_ros._stack import load_stack
+
+STACK = REPO / "config" / "stack.yaml"
+
+
+class NodeProcess:
+    """One node of config/stack.yaml run as ``python -m drdmp_ros.nodes.<exe>``.
+
+    Its merged stdout/stderr is collected by a thread; :meth:`wait_for` waits for a line.
+    """
+
+    def __init__(self, name: str, overrides: dict | None = None, cwd: Path | None = None):
+        stack = load_stack(STACK, {name: overrides or {}})
+        spec = next(n for n in stack.nodes if n.name == name)
+        self.name = name
+        self.cmd = [sys.executable, "-u", "-m", f"drdmp_ros.nodes.{spec.executable}",
+                    *spec.ros_args(stack.params_file)]
+        self.cwd = cwd
+        self.lines: list[str] = []
+        self._lock = threading.Lock()
+        self.start()
+
+    def start(self) -> None:
+        self.proc = subprocess.Popen(self.cmd, cwd=self.cwd, env=ros_environment(),
+                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        threading.Thread(target=self._pump, args=(self.proc,), daemon=True).start()
+
+    def _pump(self, proc) -> None:
+        for line in proc.stdout:
+            with self._lock:
+                self.lines.append(line.rstrip())
+
+    @property
+    def output(self) -> str:
+        with self._lock:
+            return "\n".join(self.lines)
+
+    def count(self, pattern: str) -> int:
+        rx = re.compile(pattern)
+        with self._lock:
+            return sum(1 for line in self.lines if rx.search(line))
+
+    def wait_for(self, pattern: str, timeout: float = 120.0, count: int = 1) -> str:
+        """Wait until ``count`` lines match ``pattern``; return the last; fail on timeout/exit."""
+        rx = re.compile(pattern)
+        deadline = time.monotonic() + timeout
+        while time.monotonic() < deadline:
+            with self._lock:
+                hits = [line for line in self.lines if rx.search(line)]
+            if len(hits) >= count:
+                return hits[count - 1]
+            if self.proc.poll() is not None:
+                time.sleep(0.2)  # let the pump thread drain
+                with self._lock:
+                    hits = [line for line in self.lines if rx.search(line)]
+                if len(hits) >= count:
+                    return hits[count - 1]
+                raise AssertionError(f"{self.name} exited ({self.proc.returncode}) before "
+                                     f"{pattern!r}:\n{self.output[-3000:]}")
+            time.sleep(0.05)
+        raise AssertionError(f"{self.name}: no {pattern!r} within {timeout} s:\n"
+                             f"{self.output[-3000:]}")
+
+    def alive(self) -> bool:
+        return self.proc.poll() is None
+
+    def kill(self) -> None:
+        self.proc.kill()
+        self.proc.wait(timeout=30)
+
+    def stop(self, timeout: float = 30.0) -> int:
+        if self.proc.poll() is None:
+            self.proc.send_signal(signal.SIGINT)
+            try:
+                self.proc.wait(timeout=timeout)
+            except subprocess.TimeoutExpired:
+                self.proc.kill()
+                self.proc.wait()
+        return self.proc.returncode

@@ -1,0 +1,128 @@
+"""The whole simulated stack over real DDS: learning equals the in-process loop, and survives
+killed nodes without losing or double-counting a rollout."""
+
+from __future__ import annotations
+
+import json
+import os
+import signal
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+from stack_processes import NodeProcess
+
+from drdmp_core._session import LearningSession
+from drdmp_core.tasks._cloth import ClothFoldTask
+from drdmp_core.tasks._cloth_stages import make_cloth_learner, run_in_process
+from drdmp_ros._env import ros_environment
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+K, UPDATES = 4, 2
+DRDMP = Path(sys.executable).parent / "drdmp"
+
+
+@pytest.fixture(scope="module")
+def reference():
+    """The same learning run in this process (the settings of config/ros/sim.yaml)."""
+    task = ClothFoldTask()
+    session = LearningSession(make_cloth_learner(task, method="idr", rollouts=K, reuse=1,
+                                                 seed=0), None)
+    statuses = []
+    run_in_process(session, task, UPDATES, sim_seed=0, acceleration=[10.0] * 7,
+                   mode="scale", max_time_scale=3.0, reject_penalty=10.0,
+                   callback=lambda req, plan, vis, upd: statuses.append(plan.status))
+    return session.learner, statuses
+
+
+def assert_same_policy(learner, ref) -> None:
+    assert learner.epoch == ref.epoch == UPDATES
+    assert learner.rollouts_used == ref.rollouts_used == K * UPDATES
+    for name in ("mu_w", "Sigma_w", "Omegas"):
+        a, b = getattr(learner, name), getattr(ref, name)
+        assert a.shape == b.shape
+        scale = max(1.0, float(np.abs(b).max()))
+        assert np.abs(a - b).max() <= 1e-9 * scale, name
+    assert [h["reward_mean"] for h in learner.history] == pytest.approx(
+        [h["reward_mean"] for h in ref.history], rel=1e-12, abs=1e-12)
+
+
+def test_drdmp_stack_learns_like_the_in_process_loop_and_records_every_rollout(tmp_path,
+                                                                               reference):
+    ref, statuses = reference
+    session_dir, bag_dir = tmp_path / "session", tmp_path / "bag"
+    proc = subprocess.run(
+        [str(DRDMP), "stack", "--set", f"learner.rollouts={K}", "--set",
+         f"learner.updates={UPDATES}", "--set", f"learner.checkpoint_dir={session_dir}",
+         "--set", f"recorder.output={bag_dir}"],
+        cwd=tmp_path, env=ros_environment(), capture_output=True, text=True, timeout=900)
+    out = proc.stdout + proc.stderr
+    assert proc.returncode == 0, out[-4000:]
+    assert "learner exited with code 0" in out
+    assert_same_policy(LearningSession.open(session_dir).learner, ref)
+
+    from drdmp_ros.bag import BagReader
+
+    with BagReader(bag_dir) as bag:
+        msgs = list(bag.messages())
+    by_topic: dict[str, list] = {}
+    for m in msgs:
+        by_topic.setdefault(m.topic, []).append(m.msg)
+    requested = {json.loads(m.data)["rollout_id"] for m in by_topic["/learner/rollout_request"]}
+    assert len(requested) == K * UPDATES
+    results = {}
+    for m in by_topic["/executor/rollout_result"]:
+        r = json.loads(m.data)
+        results[r["rollout_id"]] = r["status"]
+    assert set(results) == requested
+    assert sorted(results.values()) == sorted(statuses)
+    done = sum(s == "done" for s in statuses)
+    rewards = {json.loads(m.data)["rollout_id"] for m in by_topic["/vision_reward/reward"]}
+    assert len(rewards) == done
+    assert len(by_topic["/executor/executed_trajectory"]) >= done
+    assert len(by_topic["/camera/color/image_raw"]) >= done
+    assert len(by_topic["/learner/policy_mean"]) == UPDATES + 1  # before, and after each update
+
+
+def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, reference):
+    ref, _ = reference
+    session_dir = tmp_path / "session"
+    learner_opts = {"rollouts": K, "updates": UPDATES, "checkpoint_dir": str(session_dir),
+                    "retry_period": 3.0, "exit_when_done": True}
+    nodes = {n: NodeProcess(n, cwd=tmp_path) for n in ("sim_backend", "vision_reward")}
+    nodes["executor"] = NodeProcess("executor", {"execution_timeout": 5.0}, cwd=tmp_path)
+    nodes["learner"] = NodeProcess("learner", learner_opts, cwd=tmp_path)
+    try:
+        learner, executor = nodes["learner"], nodes["executor"]
+        # kill the executor in the middle of update 0, right after its second rollout
+        learner.wait_for(r"e0000-k01: return", timeout=300)
+        executor.proc.send_signal(signal.SIGKILL)
+        executor.proc.wait(timeout=30)
+        executor.start()
+        # kill the learner in the middle of update 1, then restart it from its checkpoint
+        learner.wait_for(r"e0001-k00: return", timeout=300)
+        learner.proc.send_signal(signal.SIGKILL)
+        learner.proc.wait(timeout=30)
+        before = learner.count(r": return ")
+        learner.start()
+        learner.wait_for(r"resumed the session", timeout=120)
+        learner.wait_for(r"finished 2 updates", timeout=400)
+        assert learner.proc.wait(timeout=60) == 0
+        # every rollout of the run was recorded exactly once (across the two learner processes)
+        recorded = [line.split("]: ")[-1].split(":")[0] for line in learner.lines
+                    if ": return " in line and "update" not in line]
+        assert len(recorded) == len(set(recorded)), recorded
+        assert before >= 1
+        final = LearningSession.open(session_dir)
+        assert final.duplicates == 0
+        assert_same_policy(final.learner, ref)
+        for n in ("sim_backend", "vision_reward", "executor"):
+            assert nodes[n].alive(), nodes[n].output[-2000:]
+    finally:
+        for n in nodes.values():
+            n.stop()
+    assert "Traceback" not in nodes["sim_backend"].output
+    assert os.path.isdir(session_dir)
