@@ -1,0 +1,326 @@
+"""Rollout messages (drdmp_core._rollout_io): exact JSON round trips, the executor's
+integration against the learner's own trajectories, validation, and the ns conversions."""
+
+from __future__ import annotations
+
+import json
+import math
+
+import numpy as np
+import pytest
+
+from drdmp_core import Learner
+from drdmp_core._mcmu import segment_activations
+from drdmp_core._rollout_io import (
+    RolloutRequest,
+    dumps,
+    duration_ns,
+    integrate_request,
+    make_requests,
+    parse_request,
+    rollout_id,
+    step_from_ns,
+)
+
+D, NT, NF, K = 3, 50, 6, 4
+
+# Largest relative difference seen between integrate_request and Batch.y/yd/ydd: 4e-15 (the
+# learner uses the responses to each basis column, the executor the response to f itself).
+REL_TOL = 1e-11
+
+
+def _demos(n=5, seed=0, d=D, nt=NT):
+    """Smooth coupled demonstrations, shape (n, Nt, d): 2 latent motions mixed into d DoF."""
+    rng = np.random.default_rng(seed)
+    t = np.linspace(0.0, 1.0, nt)
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    base = np.stack([s, np.sin(np.pi * t) * s], axis=1)
+    mix = rng.normal(size=(2, d))
+    bump = np.exp(-((t - 0.5) ** 2) / 0.02)[:, None]
+    return np.array([base @ mix + rng.normal(0, 0.2, size=(1, d)) * bump for _ in range(n)])
+
+
+def _learner(method="idr", ns=1, r=None, noise_std=0.0, seed=3):
+    return Learner.from_demonstrations(_demos(), method=method, ns=ns, r=r, rollouts=K,
+                                       reuse=1, seed=seed, n_basis=NF, noise_std=noise_std,
+                                       duration=2.0)
+
+
+@pytest.fixture(scope="module")
+def learner():
+    return _learner("idr", ns=3, noise_std=0.2)
+
+
+@pytest.fixture(scope="module")
+def request_dict(learner):
+    return make_requests(learner, learner.ask())[1].to_dict()
+
+
+# ------------------------------------------------------------------------ make / dumps / parse
+def test_make_requests_mirrors_the_pending_batch(learner):
+    batch = learner.ask()
+    reqs = make_requests(learner, batch)
+    assert [r.rollout_id for r in reqs] == [rollout_id(batch.epoch, k) for k in range(K)]
+    assert [r.rollout_id for r in reqs] == ["e0000-k00", "e0000-k01", "e0000-k02", "e0000-k03"]
+    for k, req in enumerate(reqs):
+        assert (req.epoch, req.index) == (batch.epoch, k)
+        assert np.array_equal(req.params, batch.params[k])
+        assert np.array_equal(req.f, batch.f[k])
+        assert np.array_equal(req.y0, learner.y0) and np.array_equal(req.g, learner.goal)
+        # copies: editing the request cannot alter the learner's pending batch
+        assert not np.shares_memory(req.f, batch.f) and not np.shares_memory(req.params,
+                                                                             batch.params)
+
+
+@pytest.mark.parametrize("as_bytes", [False, True])
+def test_dumps_parse_round_trip_is_exact(learner, as_bytes):
+    for req in make_requests(learner, learner.ask()):
+        text = dumps(req.to_dict())
+        back = parse_request(text.encode() if as_bytes else text)
+        assert isinstance(back, RolloutRequest)
+        assert (back.rollout_id, back.epoch, back.index) == (req.rollout_id, req.epoch,
+                                                              req.index)
+        for key in ("params", "f", "y0", "g"):
+            a, b = getattr(req, key), getattr(back, key)
+            assert a.shape == b.shape and np.array_equal(a, b), key
+        assert back.dmp.to_dict() == req.dmp.to_dict()
+        assert np.array_equal(back.dmp.basis, req.dmp.basis)
+        assert dumps(back.to_dict()) == text  # and the text itself is a fixed point
+
+
+def test_parse_request_accepts_the_dict_itself(request_dict):
+    back = parse_request(request_dict)
+    assert np.array_equal(back.f, request_dict["f"])
+
+
+# ------------------------------------------------------------------------ integration
+@pytest.mark.parametrize(("method", "ns", "r", "noise_std"), [
+    ("dmp", 1, None, 0.0),
+    ("idr", 3, None, 0.0),
+    ("cmu", 3, 2, 0.3),  # segment blending and exploration noise in f
+])
+def test_integrate_request_reproduces_the_learners_batch(method, ns, r, noise_std):
+    learner = _learner(method, ns=ns, r=r, noise_std=noise_std)
+    batch = learner.ask()
+    worst = 0.0
+    for k, req in enumerate(make_requests(learner, learner.ask())):
+        traj = integrate_request(req)
+        assert traj.y.shape == traj.yd.shape == traj.ydd.shape == traj.f.shape == (1, NT, D)
+        assert np.array_equal(traj.t, learner.dmp.t)
+        for mine, theirs in ((traj.y, batch.y), (traj.yd, batch.yd), (traj.ydd, batch.ydd)):
+            rel = np.abs(mine[0] - theirs[k]).max() / np.abs(theirs[k]).max()
+            worst = max(worst, rel)
+        assert np.array_equal(traj.f[0], req.f)
+    assert worst <= REL_TOL, worst
+
+
+def test_mcmu_excitation_carries_the_segment_blending():
+    """f_t = sum_s phi_s(x_t) Omega_s W g(x_t) (+ noise), computed here from the parts."""
+    ns = 3
+    learner = _learner("cmu", ns=ns, r=2, noise_std=0.3)
+    batch = learner.ask()
+    phi = segment_activations(NT, ns)
+    assert learner.Omegas.shape == (ns, D, 2)
+    for k, req in enumerate(make_requests(learner, batch)):
+        W = req.params.reshape(2, NF)
+        f = np.einsum("ts,sdr,rn,tn->td", phi, learner.Omegas, W, learner.dmp.basis)
+        f = f + batch.noise[k]
+        assert np.abs(f - req.f).max() <= 1e-12 * np.abs(f).max()
+        single = (learner.Omegas[0] @ W @ learner.dmp.basis.T).T + batch.noise[k]
+        assert np.abs(single - req.f).max() > 0.05 * np.abs(f).max()  # the blend matters
+
+
+# ------------------------------------------------------------------------ validation
+@pytest.mark.parametrize("field", ["rollout_id", "epoch", "index", "params", "dmp", "y0", "g",
+                                   "f"])
+def test_parse_request_names_a_missing_field(request_dict, field):
+    obj = {k: v for k, v in request_dict.items() if k != field}
+    with pytest.raises(ValueError, match=f"missing field '{field}'"):
+        parse_request(dumps(obj))
+
+
+def _with(request_dict, **changes):
+    obj = json.loads(dumps(request_dict))
+    obj.update(changes)
+    return obj
+
+
+def test_parse_request_rejects_null_in_f(request_dict):
+    obj = _with(request_dict)
+    obj["f"][7][1] = None
+    with pytest.raises(ValueError, match=r"request\.f: expected finite values.*\(7, 1\)"):
+        parse_request(json.dumps(obj))
+
+
+def test_parse_request_rejects_a_nan_float_in_f(request_dict):
+    obj = _with(request_dict)
+    obj["f"][3][0] = float("nan")
+    with pytest.raises(ValueError, match=r"request\.f: expected finite values"):
+        parse_request(obj)
+    with pytest.raises(ValueError, match=r"request\.f: expected finite values"):
+        parse_request(json.dumps(obj))  # the non-standard NaN token json.loads accepts
+
+
+@pytest.mark.parametrize(("field", "value"), [
+    ("params", [1.0, float("inf")]),
+    ("y0", [0.0, None, 0.0]),
+    ("g", [0.0, 0.0, float("-inf")]),
+])
+def test_parse_request_rejects_non_finite_vectors(request_dict, field, value):
+    with pytest.raises(ValueError, match=rf"request\.{field}: expected finite values"):
+        parse_request(_with(request_dict, **{field: value}))
+
+
+@pytest.mark.parametrize("cut", ["row", "column"])
+def test_parse_request_rejects_a_wrong_f_shape(request_dict, cut):
+    obj = _with(request_dict)
+    obj["f"] = obj["f"][:-1] if cut == "row" else [row[:-1] for row in obj["f"]]
+    got = (NT - 1, D) if cut == "row" else (NT, D - 1)
+    with pytest.raises(ValueError, match=rf"request\.f: expected shape \(Nt, d\) = "
+                                         rf"\({NT}, {D}\), got \({got[0]}, {got[1]}\)"):
+        parse_request(obj)
+
+
+def test_parse_request_rejects_ragged_f_and_wrong_vector_lengths(request_dict):
+    obj = _with(request_dict)
+    obj["f"][0] = obj["f"][0][:-1]
+    with pytest.raises(ValueError, match=r"request\.f"):
+        parse_request(obj)
+    with pytest.raises(ValueError, match=r"request\.y0: expected shape \(d,\) = \(3,\)"):
+        parse_request(_with(request_dict, y0=[0.0, 0.0]))
+    with pytest.raises(ValueError, match=r"request\.params: expected an array with 1 dim"):
+        parse_request(_with(request_dict, params=[[1.0, 2.0]]))
+
+
+@pytest.mark.parametrize("field", ["epoch", "index"])
+@pytest.mark.parametrize("value", [1.0, "1", True, None, [1]])
+def test_parse_request_rejects_a_non_integer_counter(request_dict, field, value):
+    with pytest.raises(ValueError, match=rf"request\.{field}: expected an integer"):
+        parse_request(_with(request_dict, **{field: value}))
+
+
+@pytest.mark.parametrize("value", ["", 7, None])
+def test_parse_request_rejects_a_bad_rollout_id(request_dict, value):
+    with pytest.raises(ValueError, match=r"request\.rollout_id: expected a non-empty string"):
+        parse_request(_with(request_dict, rollout_id=value))
+
+
+@pytest.mark.parametrize("mutate", [
+    lambda d: [1, 2, 3],                                   # not an object
+    lambda d: {k: v for k, v in d.items() if k != "n_basis"},  # missing key
+    lambda d: {**d, "bogus": 1},                           # unknown key
+    lambda d: {**d, "n_steps": 1},                         # invalid value
+    lambda d: {**d, "duration": -1.0},
+    lambda d: {**d, "widths": [1.0, 2.0]},                 # wrong length
+])
+def test_parse_request_rejects_a_bad_dmp(request_dict, mutate):
+    obj = _with(request_dict)
+    obj["dmp"] = mutate(obj["dmp"])
+    with pytest.raises(ValueError, match=r"request\.dmp"):
+        parse_request(obj)
+
+
+def test_parse_request_checks_f_against_the_dmp_it_carries(request_dict):
+    obj = _with(request_dict)
+    obj["dmp"]["n_steps"] = NT + 1  # a valid DMP, which the f of NT steps does not fit
+    with pytest.raises(ValueError, match=rf"request\.f: expected shape .*\({NT + 1}, {D}\)"):
+        parse_request(obj)
+
+
+@pytest.mark.parametrize("text", ["", "{", "{'rollout_id': 'x'}", "not json", b"\x00{"])
+def test_parse_request_rejects_text_that_is_not_json(text):
+    with pytest.raises(ValueError, match=r"request: not valid JSON"):
+        parse_request(text)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG (minor): bytes that are not UTF-8 escape as a bare "
+                   "UnicodeDecodeError ('utf-8' codec can't decode byte 0xc3 ...), a ValueError "
+                   "subclass but not caught with the JSONDecodeError, so not 'request: ...'")
+def test_parse_request_rejects_bytes_that_are_not_utf8():
+    with pytest.raises(ValueError, match=r"^request: not valid JSON"):
+        parse_request(b"\xc3\x28")
+
+
+@pytest.mark.parametrize(("value", "kind"), [("[1, 2]", "list"), ("3", "int"),
+                                             ("null", "NoneType"), ([1], "list"),
+                                             (None, "NoneType")])
+def test_parse_request_rejects_non_objects(value, kind):
+    with pytest.raises(ValueError, match=rf"request: expected a JSON object, got {kind}"):
+        parse_request(value)
+
+
+# ------------------------------------------------------------------------ ns conversions
+def test_duration_ns_rounds_to_whole_nanoseconds():
+    assert duration_ns(4.0) == 4_000_000_000 and type(duration_ns(4.0)) is int
+    assert duration_ns(0.0) == 0
+    assert duration_ns(0.1) == 100_000_000
+    assert duration_ns(1.0000000004) == 1_000_000_000
+    assert duration_ns(1.0000000006) == 1_000_000_001
+    assert duration_ns(np.float64(2.5)) == 2_500_000_000
+    assert duration_ns(3) == 3_000_000_000
+
+
+def test_step_from_ns():
+    assert step_from_ns(duration_ns(4.0), 100) == 4.0 / 99
+    assert step_from_ns(duration_ns(1.0), 2) == 1.0
+    assert step_from_ns(duration_ns(2.0), 51) == 2.0 / 50
+    # both sides of the messages agree on the DMP's own step
+    learner = _learner("dmp")
+    assert step_from_ns(duration_ns(learner.dmp.duration), NT) == learner.dmp.dt
+
+
+@pytest.mark.parametrize("seconds", [-1.0, -1e-12, float("nan"), float("inf"), -math.inf])
+def test_duration_ns_rejects_negative_and_non_finite(seconds):
+    with pytest.raises(ValueError, match=r"seconds: expected a finite duration >= 0"):
+        duration_ns(seconds)
+
+
+@pytest.mark.parametrize("n_points", [1, 0, 2.5])
+def test_step_from_ns_rejects_too_few_points(n_points):
+    with pytest.raises(ValueError, match=r"n_points: expected an integer"):
+        step_from_ns(1_000_000, n_points)
+
+
+def test_step_from_ns_rejects_nan():
+    with pytest.raises(ValueError):
+        step_from_ns(float("nan"), 10)
+
+
+@pytest.mark.xfail(strict=True, reason="BUG: step_from_ns does not validate total_ns: a negative "
+                   "duration gives a negative step (-1.1e-10 for -1 ns), a float is truncated "
+                   "silently (1.7 -> 1 ns) and NaN fails with numpy's 'cannot convert float NaN "
+                   "to integer', which does not name the argument")
+@pytest.mark.parametrize("total_ns", [-1, -4_000_000_000, 1.7, float("nan")])
+def test_step_from_ns_rejects_a_bad_total_ns_by_name(total_ns):
+    with pytest.raises(ValueError, match="total_ns"):
+        step_from_ns(total_ns, 100)
+
+
+# ------------------------------------------------------------------------ dumps
+def _no_constants(name):
+    raise AssertionError(f"non-standard JSON constant {name!r}")
+
+
+def test_dumps_writes_non_finite_values_as_null_in_standard_json():
+    obj = {"a": np.array([1.0, np.nan, np.inf, -np.inf]), "b": float("nan"),
+           "c": np.float32("nan"), "d": (1, 2.5, math.inf), "e": {"f": [np.int64(3), None]},
+           "g": np.array([[0.1, 2.0], [np.nan, 3.0]]), "h": "text", "i": True}
+    text = dumps(obj)
+    for token in ("NaN", "Infinity"):
+        assert token not in text
+    back = json.loads(text, parse_constant=_no_constants)
+    assert back == {"a": [1.0, None, None, None], "b": None, "c": None, "d": [1, 2.5, None],
+                    "e": {"f": [3, None]}, "g": [[0.1, 2.0], [None, 3.0]], "h": "text",
+                    "i": True}
+    assert type(back["e"]["f"][0]) is int
+
+
+def test_dumps_keeps_float64_exactly():
+    x = np.random.default_rng(1).normal(size=50) * 10.0 ** np.arange(-25, 25)
+    back = np.array(json.loads(dumps({"x": x}))["x"])
+    assert np.array_equal(back, x)
+
+
+def test_dumps_rejects_what_json_cannot_carry():
+    with pytest.raises(TypeError):
+        dumps({"x": object()})

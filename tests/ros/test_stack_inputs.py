@@ -1,0 +1,204 @@
+"""Malformed inputs to sim_backend, executor and learner are rejected with a logged reason, and
+every node keeps working (it still executes, answers and validates afterwards)."""
+
+from __future__ import annotations
+
+import json
+import time
+
+import numpy as np
+import pytest
+from stack_processes import NodeProcess
+
+from drdmp_ros._env import ensure_ros_environment
+
+ensure_ros_environment()
+
+import rclpy  # noqa: E402
+from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
+from rcl_interfaces.srv import SetParameters  # noqa: E402
+from rclpy.executors import SingleThreadedExecutor  # noqa: E402
+from rclpy.node import Node  # noqa: E402
+from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
+from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from sensor_msgs.msg import JointState  # noqa: E402
+from std_msgs.msg import String  # noqa: E402
+from std_srvs.srv import Trigger  # noqa: E402
+from trajectory_msgs.msg import JointTrajectory  # noqa: E402
+
+from drdmp_core._rollout_io import dumps  # noqa: E402
+from drdmp_core._session import LearningSession  # noqa: E402
+from drdmp_core.tasks._cloth import ClothFoldTask  # noqa: E402
+from drdmp_core.tasks._cloth_stages import make_cloth_learner  # noqa: E402
+from drdmp_ros._msgs import joint_trajectory  # noqa: E402
+
+pytestmark = [pytest.mark.ros, pytest.mark.slow]
+
+RELIABLE = QoSProfile(depth=10, reliability=ReliabilityPolicy.RELIABLE)
+LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
+                     durability=DurabilityPolicy.TRANSIENT_LOCAL)
+LEFT = "/left_wam/joint_trajectory_controller/joint_trajectory"
+DEADLINE = 90.0
+
+
+class Client:
+    def __init__(self):
+        self.context = rclpy.Context()
+        rclpy.init(context=self.context, signal_handler_options=SignalHandlerOptions.NO)
+        self.node = Node("stack_inputs_test", context=self.context)
+        self.executor = SingleThreadedExecutor(context=self.context)
+        self.executor.add_node(self.node)
+        n = self.node
+        self.traj = n.create_publisher(JointTrajectory, LEFT, 10)
+        self.js = n.create_publisher(JointState, "/joint_states", 10)
+        self.request = n.create_publisher(String, "/learner/rollout_request", LATCHED)
+        self.result = n.create_publisher(String, "/executor/rollout_result", RELIABLE)
+        self.reward = n.create_publisher(String, "/vision_reward/reward", RELIABLE)
+        self.results = []
+        n.create_subscription(String, "/executor/rollout_result",
+                              lambda m: self.results.append(json.loads(m.data)), RELIABLE)
+
+    def spin_until(self, cond, what: str, timeout: float = DEADLINE) -> None:
+        deadline = time.monotonic() + timeout
+        while not cond():
+            assert time.monotonic() < deadline, f"timed out waiting for {what}"
+            self.executor.spin_once(timeout_sec=0.05)
+
+    def call(self, srv_type, name: str, request):
+        cli = self.node.create_client(srv_type, name)
+        self.spin_until(cli.service_is_ready, f"service {name}")
+        fut = cli.call_async(request)
+        self.spin_until(fut.done, f"answer of {name}")
+        return fut.result()
+
+    def close(self):
+        self.node.destroy_node()
+        rclpy.shutdown(context=self.context)
+
+
+def set_param(client, node: str, name: str, value):
+    v = ParameterValue()
+    if isinstance(value, str):
+        v.type, v.string_value = ParameterType.PARAMETER_STRING, value
+    else:
+        v.type, v.double_value = ParameterType.PARAMETER_DOUBLE, float(value)
+    req = SetParameters.Request(parameters=[Parameter(name=name, value=v)])
+    return client.call(SetParameters, f"/{node}/set_parameters", req).results[0]
+
+
+@pytest.fixture(scope="module")
+def stack(tmp_path_factory):
+    tmp = tmp_path_factory.mktemp("inputs")
+    nodes = {"sim_backend": NodeProcess("sim_backend", cwd=tmp),
+             "executor": NodeProcess("executor", cwd=tmp),
+             "learner": NodeProcess("learner", {"autostart": False, "rollouts": 4,
+                                                "checkpoint_dir": str(tmp / "session")}, cwd=tmp)}
+    client = Client()
+    try:
+        for n in nodes.values():
+            n.wait_for(r"ready", timeout=DEADLINE)
+        yield client, nodes
+    finally:
+        client.close()
+        codes = {name: n.stop() for name, n in nodes.items()}
+    assert codes == {"sim_backend": 0, "executor": 0, "learner": 0}, codes
+    for n in nodes.values():
+        assert "Traceback" not in n.output, n.output[-3000:]
+
+
+def test_bad_trajectories_are_rejected_by_the_simulator(stack):
+    client, nodes = stack
+    sim = nodes["sim_backend"]
+    client.spin_until(lambda: client.traj.get_subscription_count() > 0, "sim subscription")
+    task = ClothFoldTask()
+    arm = task.scene.arm("left_wam")
+    q0 = task.start_configuration()[arm.q_idx]
+    q = np.repeat(q0[None], 10, axis=0)
+    cases = {
+        "wrong joint names": joint_trajectory([f"x{i}" for i in range(7)], q, 10**9, 0),
+        "one joint missing": joint_trajectory(arm.joint_names[:6], q[:, :6], 10**9, 0),
+        "NaN": joint_trajectory(arm.joint_names, np.where(np.arange(7) == 2, np.nan, q), 10**9, 0),
+        "far from the arm": joint_trajectory(arm.joint_names, q + 0.3 * (np.arange(7) == 0),
+                                             10**9, 0),
+        "beyond a joint limit": joint_trajectory(arm.joint_names,
+                                                 q + 10.0 * (np.arange(7) == 0), 10**9, 0),
+    }
+    bad_count = joint_trajectory(arm.joint_names, q, 10**9, 0)
+    bad_count.points[3].positions = bad_count.points[3].positions[:5]
+    cases["5 positions for 7 joints"] = bad_count
+    uneven = joint_trajectory(arm.joint_names, q, 10**9, 0)
+    uneven.points[4].time_from_start.nanosec += 30_000_000
+    cases["uneven time steps"] = uneven
+    reasons = ["joint_names", "joint_names", "NaN", "rad away", "joint limits",
+               "positions: expected 7",
+               "equally spaced"]
+    for i, (msg, reason) in enumerate(zip(cases.values(), reasons, strict=True)):
+        client.traj.publish(msg)
+        line = sim.wait_for(r"rejected trajectory for left_wam", count=i + 1, timeout=DEADLINE)
+        assert reason in line, (reason, line)
+    assert sim.count(r"episode \d+:") == 0  # nothing moved
+    res = client.call(Trigger, "/sim_backend/reset", Trigger.Request())
+    assert res.success and sim.alive()
+
+
+def test_bad_requests_and_states_are_rejected_by_the_executor_which_still_executes(stack):
+    client, nodes = stack
+    ex = nodes["executor"]
+    client.spin_until(lambda: client.request.get_subscription_count() > 0, "executor subscription")
+    task = ClothFoldTask()
+    session = LearningSession(make_cloth_learner(task, method="dmp", rollouts=2, seed=3), None)
+    good = session.next_request().to_dict()
+    nan = json.loads(dumps(good))
+    nan["f"][5][2] = None
+    short = dict(good, f=good["f"][:-1])
+    for i, (text, reason) in enumerate([("{not json", "not valid JSON"),
+                                        (dumps(nan), "request.f"),
+                                        (dumps(short), "request.f: expected shape")]):
+        client.request.publish(String(data=text))
+        line = ex.wait_for(r"rejected rollout request", count=i + 1, timeout=DEADLINE)
+        assert reason in line, (reason, line)
+    bad_js = JointState(name=["left_wam_j1", "left_wam_j2"], position=[0.1])
+    client.js.publish(bad_js)
+    ex.wait_for(r"rejected joint state: 2 names but 1 positions", timeout=DEADLINE)
+    # still working: a valid request is planned, executed on the simulator and reported
+    client.call(Trigger, "/scene_ready", Trigger.Request())
+    client.request.publish(String(data=dumps(good)))
+    client.spin_until(lambda: any(r["rollout_id"] == good["rollout_id"] for r in client.results),
+                      "the result of the valid request", timeout=180)
+    res = next(r for r in client.results if r["rollout_id"] == good["rollout_id"])
+    assert res["status"] in ("done", "rejected"), res
+    if res["status"] == "done":
+        assert len(res["acc_t"]) == task.n_steps and np.all(np.isfinite(res["acc_t"]))
+    assert ex.alive()
+
+
+def test_learner_ignores_unasked_rollouts_and_validates_parameters(stack):
+    client, nodes = stack
+    learner = nodes["learner"]
+    client.spin_until(lambda: client.result.get_subscription_count() > 0
+                      and client.reward.get_subscription_count() > 0, "learner subscriptions")
+    client.result.publish(String(data=dumps({"rollout_id": "e0042-k99", "status": "done",
+                                             "acc_t": [0.0] * 100})))
+    learner.wait_for(r"ignored a rollout result for rollout 'e0042-k99'", timeout=DEADLINE)
+    client.reward.publish(String(data=dumps({"rollout_id": "e0042-k99", "R_color": 0.1,
+                                             "R_depth": 0.1})))
+    learner.wait_for(r"ignored reward terms for rollout 'e0042-k99'", timeout=DEADLINE)
+    client.reward.publish(String(data="[1, 2]"))
+    learner.wait_for(r"ignored reward terms: expected a JSON object", timeout=DEADLINE)
+    client.reward.publish(String(data=dumps({"rollout_id": "x", "R_color": "NaN?",
+                                             "R_depth": 0})))
+    learner.wait_for(r"ignored reward terms: could not convert", timeout=DEADLINE)
+    # parameters: the session's method is fixed, eta is validated, epsilon can change
+    res = set_param(client, "learner", "method", "dmp")
+    assert not res.successful and "cannot change" in res.reason
+    res = set_param(client, "learner", "epsilon", -1.0)
+    assert not res.successful and "epsilon" in res.reason
+    res = set_param(client, "learner", "epsilon", 0.3)
+    assert res.successful, res.reason
+    # nothing was recorded, and the learner still answers its services
+    saved = client.call(Trigger, "/learner/save", Trigger.Request())
+    assert saved.success
+    session = LearningSession.open(saved.message.removeprefix("saved to "))
+    assert session.received == 0 and session.epoch == 0
+    assert session.learner.config.epsilon == 0.3
+    assert learner.alive()
