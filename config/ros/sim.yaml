@@ -3,7 +3,10 @@
 sim_backend:
   ros__parameters:
     seed: 0
-    joint_state_rate: 100.0
+    # /joint_states during a motion: the DMP's own sampling (100 points over 4 s). The simulator
+    # runs faster than real time, so each episode's states go out in one burst; at 500 Hz
+    # (a real WAM driver's rate) the burst costs the executor about 0.2 s per rollout.
+    joint_state_rate: 25.0
     depth_encoding: 32FC1
 executor:
   ros__parameters:

@@ -23,6 +23,7 @@ whose result it missed); a request arriving while another executes waits its tur
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from collections import OrderedDict
@@ -151,9 +152,13 @@ class Executor(Node):
             self.get_logger().warning(
                 f"rejected joint state: {len(msg.name)} names but {len(msg.position)} positions")
             return
+        if not all(math.isfinite(q) for q in msg.position):
+            self.rejected += 1
+            self.get_logger().warning("rejected joint state: NaN or infinite position")
+            return
         stamp = time_to_ns(msg.header.stamp)
-        for n, q in zip(msg.name, msg.position, strict=False):
-            self.latest[n] = (stamp, float(q))
+        for n, q in zip(msg.name, msg.position, strict=True):
+            self.latest[n] = (stamp, q)
         a = self.active
         if a is not None and a.get("start") is not None and stamp >= a["start"]:
             a["samples"].append((stamp, self._current()))

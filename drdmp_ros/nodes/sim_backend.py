@@ -215,7 +215,8 @@ class SimBackend(Node):
                                f"{tr.error_max.max():.4f} rad")
 
     def _publish_state(self, stamp: int, q, qd) -> None:
-        self._set_time(stamp)
+        # /clock is set once per episode (at its end), not with every state: a clock message per
+        # state doubles the burst, and every node on sim time would process each of them
         self.pub_js.publish(joint_state(self.names, q, qd, stamp))
 
     def _publish_images(self, ep, stamp: int) -> None:

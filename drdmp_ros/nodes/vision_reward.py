@@ -101,7 +101,7 @@ class VisionRewardNode(Node):
         vlog = logging.getLogger("drdmp_core._vision")  # VisionWarning goes to the ROS log
         vlog.addHandler(logging.NullHandler())  # (see _score): drop its logging duplicate
         vlog.propagate = False
-        self.get_logger().info(f"pairing {color} + {depth}, K from {info}")
+        self.get_logger().info(f"vision_reward ready: pairing {color} + {depth}, K from {info}")
 
     def _guard(self, fn, what: str):
         def call(*args):
