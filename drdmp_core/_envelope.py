@@ -21,7 +21,7 @@ from dataclasses import dataclass
 import numpy as np
 
 from drdmp_core._rollout_io import step_from_ns
-from drdmp_core._validation import as_array, check_positive
+from drdmp_core._validation import as_array, check_int, check_positive
 
 __all__ = ["EnvelopeResult", "JointLimits", "check_envelope", "finite_differences"]
 
@@ -137,6 +137,7 @@ def check_envelope(q, total_ns: int, limits: JointLimits, *, mode: str = "scale"
     check_positive("max_time_scale", max_time_scale)
     if max_time_scale < 1.0:
         raise ValueError(f"max_time_scale: expected >= 1, got {max_time_scale!r}")
+    total_ns = check_int("total_ns", total_ns, minimum=1)
     n = len(limits.names)
     q = as_array("q", q, shape=(None, n), names=("Nt", "n"), finite=False)
     nt = q.shape[0]

@@ -47,7 +47,8 @@ def duration_ns(seconds: float) -> int:
 
 
 def step_from_ns(total_ns: int, n_points: int) -> float:
-    """Sampling step (s) of ``n_points`` equally spaced samples spanning ``total_ns``."""
+    """Sampling step (s) of ``n_points`` equally spaced samples spanning ``total_ns`` (>= 1)."""
+    total_ns = check_int("total_ns", total_ns, minimum=1)
     n_points = check_int("n_points", n_points, minimum=2)
     return (int(total_ns) / 1e9) / (n_points - 1)
 
@@ -148,7 +149,7 @@ def parse_request(obj) -> RolloutRequest:
     if isinstance(obj, (str, bytes)):
         try:
             obj = json.loads(obj)
-        except json.JSONDecodeError as exc:
+        except (json.JSONDecodeError, UnicodeDecodeError) as exc:
             raise ValueError(f"request: not valid JSON ({exc})") from None
     if not isinstance(obj, dict):
         raise ValueError(f"request: expected a JSON object, got {type(obj).__name__}")

@@ -186,8 +186,18 @@ class LearningSession:
             self.duplicates += 1
             return None
         r_t = as_array("r_t", r_t, shape=(self.learner.dmp.n_steps,), names=("Nt",))
-        self._results[rid] = {"r_t": r_t.copy(), "info": dict(info or {})}
-        self._save_results()
+        entry = {"r_t": r_t.copy(), "info": dict(info or {})}
+        try:
+            dumps(entry["info"])
+        except (TypeError, ValueError) as exc:
+            raise ValueError(f"info: expected JSON-serialisable values ({exc})") from None
+        previous = self._results
+        self._results = {**previous, rid: entry}
+        try:  # persisted before it counts: if the write fails, the rollout is not recorded
+            self._save_results()
+        except BaseException:
+            self._results = previous
+            raise
         if len(self._results) == len(self._requests):
             return self._tell()
         return None

@@ -81,8 +81,10 @@ class VisionWarning(UserWarning):
 
 
 def default_vision_config_path() -> Path:
-    """Path of the repository's ``config/vision_reward.yaml`` (resolved from this file)."""
-    return Path(__file__).resolve().parents[1] / "config" / "vision_reward.yaml"
+    """The default ``vision_reward.yaml`` (see :func:`drdmp_core._config.config_path`)."""
+    from drdmp_core._config import config_path
+
+    return config_path("vision_reward.yaml")
 
 
 def _odd_or_zero(name: str, value) -> int:

@@ -68,8 +68,10 @@ class Stack:
 def default_stack_config() -> Path:
     """``config/stack.yaml`` of the source tree (or of the installed package's share/)."""
     here = Path(__file__).resolve().parent
+    prefixes = [p for p in os.environ.get("AMENT_PREFIX_PATH", "").split(os.pathsep) if p]
     for cand in (here.parent / "config" / "stack.yaml",
-                 Path(sys.prefix) / "share" / "drdmp_ros" / "config" / "stack.yaml"):
+                 *(Path(p) / "share" / "drdmp_ros" / "config" / "stack.yaml"
+                   for p in [*prefixes, sys.prefix])):
         if cand.is_file():
             return cand
     raise FileNotFoundError("config/stack.yaml not found; pass --config FILE")

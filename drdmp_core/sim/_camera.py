@@ -62,8 +62,10 @@ _CHUNK = 1 << 21
 
 
 def default_camera_config_path() -> Path:
-    """Path of the repository's ``config/camera.yaml`` (resolved from this file)."""
-    return Path(__file__).resolve().parents[2] / "config" / "camera.yaml"
+    """The default ``camera.yaml`` (see :func:`drdmp_core._config.config_path`)."""
+    from drdmp_core._config import config_path
+
+    return config_path("camera.yaml")
 
 
 def rpy_to_rotation(rpy) -> np.ndarray:

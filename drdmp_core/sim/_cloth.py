@@ -224,8 +224,10 @@ class ClothParams:
 
 
 def default_cloth_params_path() -> Path:
-    """Path of the repository's ``config/cloth.yaml``."""
-    return Path(__file__).resolve().parents[2] / "config" / "cloth.yaml"
+    """The default ``cloth.yaml`` (see :func:`drdmp_core._config.config_path`)."""
+    from drdmp_core._config import config_path
+
+    return config_path("cloth.yaml")
 
 
 def load_cloth_params(path=None) -> ClothParams:

@@ -47,8 +47,10 @@ _N_ARMS = 2
 
 
 def default_scene_config() -> Path:
-    """Return the path of the default scene file, ``<repo>/config/dual_arm.yaml``."""
-    return Path(__file__).resolve().parents[2] / "config" / "dual_arm.yaml"
+    """The default scene file ``dual_arm.yaml`` (see :func:`drdmp_core._config.config_path`)."""
+    from drdmp_core._config import config_path
+
+    return config_path("dual_arm.yaml")
 
 
 def pose_matrix(xyz, rpy) -> np.ndarray:

@@ -240,6 +240,8 @@ class LearnerNode(Node):
                         self.get_logger().info(f"waiting for {self.scene_service}")
                         f["sent"] = now
                     return
+                if now - f.get("asked", 0.0) < 1.0:  # "not ready yet": ask again every second
+                    return
                 f["scene"] = self.scene_client.call_async(Trigger.Request())
                 f["scene"].add_done_callback(lambda _: self.tick())
             elif f["scene"].done():
@@ -247,6 +249,8 @@ class LearnerNode(Node):
                 f["scene"] = None
                 if res is not None and res.success:
                     self.stage, f["sent"] = "request", 0.0
+                else:
+                    f["asked"] = now
         if self.stage == "request" and now - f["sent"] > self.retry:
             if f["sent"]:
                 self.get_logger().warning(f"{f['req'].rollout_id}: no result yet, re-sending")

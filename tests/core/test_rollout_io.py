@@ -233,9 +233,6 @@ def test_parse_request_rejects_text_that_is_not_json(text):
         parse_request(text)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG (minor): bytes that are not UTF-8 escape as a bare "
-                   "UnicodeDecodeError ('utf-8' codec can't decode byte 0xc3 ...), a ValueError "
-                   "subclass but not caught with the JSONDecodeError, so not 'request: ...'")
 def test_parse_request_rejects_bytes_that_are_not_utf8():
     with pytest.raises(ValueError, match=r"^request: not valid JSON"):
         parse_request(b"\xc3\x28")
@@ -286,10 +283,6 @@ def test_step_from_ns_rejects_nan():
         step_from_ns(float("nan"), 10)
 
 
-@pytest.mark.xfail(strict=True, reason="BUG: step_from_ns does not validate total_ns: a negative "
-                   "duration gives a negative step (-1.1e-10 for -1 ns), a float is truncated "
-                   "silently (1.7 -> 1 ns) and NaN fails with numpy's 'cannot convert float NaN "
-                   "to integer', which does not name the argument")
 @pytest.mark.parametrize("total_ns", [-1, -4_000_000_000, 1.7, float("nan")])
 def test_step_from_ns_rejects_a_bad_total_ns_by_name(total_ns):
     with pytest.raises(ValueError, match="total_ns"):

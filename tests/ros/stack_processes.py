@@ -24,20 +24,28 @@ class NodeProcess:
     Its merged stdout/stderr is collected by a thread; :meth:`wait_for` waits for a line.
     """
 
-    def __init__(self, name: str, overrides: dict | None = None, cwd: Path | None = None):
-        stack = load_stack(STACK, {name: overrides or {}})
-        spec = next(n for n in stack.nodes if n.name == name)
+    def __init__(self, name: str, overrides: dict | None = None, cwd: Path | None = None,
+                 stack_file: Path = STACK, stdin=None):
+        stack = load_stack(stack_file)
+        if name in {n.name for n in stack.nodes}:
+            stack = load_stack(stack_file, {name: overrides or {}})
+            spec = next(n for n in stack.nodes if n.name == name)
+            args = [f"drdmp_ros.nodes.{spec.executable}", *spec.ros_args(stack.params_file)]
+        else:  # a node the stack does not list (e.g. the operator): its defaults
+            args = [f"drdmp_ros.nodes.{name}", "--ros-args",
+                    *[a for k, v in (overrides or {}).items() for a in ("-p", f"{k}:={v}")]]
         self.name = name
-        self.cmd = [sys.executable, "-u", "-m", f"drdmp_ros.nodes.{spec.executable}",
-                    *spec.ros_args(stack.params_file)]
+        self.cmd = [sys.executable, "-u", "-m", *args]
         self.cwd = cwd
+        self.stdin = stdin
         self.lines: list[str] = []
         self._lock = threading.Lock()
         self.start()
 
     def start(self) -> None:
         self.proc = subprocess.Popen(self.cmd, cwd=self.cwd, env=ros_environment(),
-                                     stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+                                     stdin=self.stdin, stdout=subprocess.PIPE,
+                                     stderr=subprocess.STDOUT, text=True)
         threading.Thread(target=self._pump, args=(self.proc,), daemon=True).start()
 
     def _pump(self, proc) -> None:

@@ -66,3 +66,30 @@ def test_installed_probe_pair_talks(install_tree):
             server.kill()
     assert check.returncode == 0, check.stdout + check.stderr
     assert check.stdout.startswith("ok:")
+
+
+def test_launch_file_and_stack_configs_are_installed_and_found(install_tree):
+    share = install_tree / "drdmp_ros" / "share" / "drdmp_ros"
+    launch = share / "launch" / "sim_learning.launch.py"
+    assert launch.is_file()
+    compile(launch.read_text(), str(launch), "exec")  # valid Python (no launch package here)
+    for name in ("stack.yaml", "stack_real.yaml", "ros/sim.yaml", "ros/real.yaml"):
+        assert (share / "config" / name).is_file(), name
+    core_share = install_tree / "drdmp_core" / "share" / "drdmp_core" / "config"
+    for name in ("dual_arm.yaml", "camera.yaml", "cloth.yaml", "vision_reward.yaml"):
+        assert (core_share / name).is_file(), name
+    # the installed packages (not the checkout) find their configuration in the install tree
+    env = dict(os.environ)
+    env["AMENT_PREFIX_PATH"] = os.pathsep.join(
+        [str(install_tree / "drdmp_ros"), str(install_tree / "drdmp_core"), sys.prefix])
+    env["PYTHONPATH"] = os.pathsep.join(
+        str(p) for pkg in ("drdmp_ros", "drdmp_core")
+        for p in (install_tree / pkg).glob("lib/python*/site-packages"))
+    code = ("import drdmp_core, drdmp_ros._stack as s; from drdmp_core._config import config_path;"
+            "print(drdmp_core.__file__); print(config_path('camera.yaml'));"
+            "print(s.load_stack(s.default_stack_config()).params_file)")
+    out = subprocess.run([sys.executable, "-c", code], cwd=install_tree, env=env,
+                         capture_output=True, text=True, timeout=120)
+    assert out.returncode == 0, out.stderr
+    lines = out.stdout.split()
+    assert all(line.startswith(str(install_tree)) for line in lines), lines

@@ -1,5 +1,7 @@
 """ament_python package drdmp_core, built from the repository's drdmp_core/ sources (a symlink)."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "drdmp_core"
@@ -12,6 +14,8 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # default configuration (drdmp_core._config.config_path finds it here when installed)
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
     ],
     install_requires=["setuptools"],
     zip_safe=False,

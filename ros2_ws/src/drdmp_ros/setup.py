@@ -1,5 +1,7 @@
 """ament_python package drdmp_ros, built from the repository's drdmp_ros/ sources (a symlink)."""
 
+from glob import glob
+
 from setuptools import find_packages, setup
 
 package_name = "drdmp_ros"
@@ -14,6 +16,7 @@ NODES = {
     "executor": "drdmp_ros.nodes.executor:main",
     "vision_reward": "drdmp_ros.nodes.vision_reward:main",
     "learner": "drdmp_ros.nodes.learner:main",
+    "operator": "drdmp_ros.nodes.operator:main",
 }
 
 setup(
@@ -23,6 +26,10 @@ setup(
     data_files=[
         ("share/ament_index/resource_index/packages", ["resource/" + package_name]),
         ("share/" + package_name, ["package.xml"]),
+        # the stack descriptions and their ROS parameter files, read by the launch file
+        ("share/" + package_name + "/config", sorted(glob("config/*.yaml"))),
+        ("share/" + package_name + "/config/ros", sorted(glob("config/ros/*.yaml"))),
+        ("share/" + package_name + "/launch", sorted(glob("launch/*.launch.py"))),
     ],
     install_requires=["setuptools"],
     zip_safe=True,

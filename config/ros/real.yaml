@@ -1,0 +1,48 @@
+# ROS 2 parameters of the real set-up (config/stack_real.yaml). Wall-clock time everywhere.
+# Adapt the names below to your drivers; nothing in the code changes.
+executor:
+  ros__parameters:
+    use_sim_time: false
+    # the scene (robot placement, kinematics, limits) used for IK and the envelope
+    scene_config: ""                  # "" = config/dual_arm.yaml (two WAMs)
+    # the controllers' command topics ({arm} = left_wam, right_wam from the scene)
+    trajectory_topic_format: "/{arm}/joint_trajectory_controller/joint_trajectory"
+    joint_states_topic: /joint_states
+    # the drivers' joint names, in the scene's order (left j1..j7, right j1..j7)
+    joint_names: [left_wam_j1, left_wam_j2, left_wam_j3, left_wam_j4, left_wam_j5, left_wam_j6,
+                  left_wam_j7, right_wam_j1, right_wam_j2, right_wam_j3, right_wam_j4,
+                  right_wam_j5, right_wam_j6, right_wam_j7]
+    # slow down what is too fast (up to 3x: the scripted demonstration needs 2.1x at 1 rad/s);
+    # "reject" refuses instead, and gives the rollout the learner's reject_penalty
+    envelope_mode: scale
+    max_time_scale: 3.0
+    acceleration_limits: [5.0, 5.0, 5.0, 5.0, 5.0, 5.0, 5.0]
+    velocity_limits: [1.0, 1.0, 1.0, 1.0, 1.0, 1.0, 1.0]
+    start_tolerance: 0.05
+    start_lead: 0.5                   # s: both controllers get the trajectory before it starts
+    execution_timeout: 10.0
+vision_reward:
+  ros__parameters:
+    use_sim_time: false
+    color_topic: /camera/color/image_raw
+    depth_topic: /camera/aligned_depth_to_color/image_raw   # 16UC1 millimetres
+    camera_info_topic: /camera/color/camera_info
+    image_reliability: reliable        # best_effort for drivers that publish sensor-data QoS
+    image_durability: volatile
+    settle_delay: 2.0                  # s after the motion: the released garment settles
+learner:
+  ros__parameters:
+    use_sim_time: false
+    method: idr
+    ns: 3
+    rollouts: 12
+    reuse: 1
+    updates: 15
+    autostart: false                   # call /learner/start when the robots are ready
+    exit_when_done: true
+    checkpoint_dir: drdmp_real/session
+    wait_scene_ready: true             # answered by the operator node
+    retry_period: 30.0
+recorder:
+  ros__parameters:
+    use_sim_time: false

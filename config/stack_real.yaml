@@ -1,0 +1,28 @@
+# The same learning stack on the real robots: two WAMs driven by ros2_control
+# joint_trajectory_controllers and an RGB-D camera driver instead of sim_backend.
+#   drdmp stack --config config/stack_real.yaml
+#   ros2 launch drdmp_ros sim_learning.launch.py config:=$(ros2 pkg prefix drdmp_ros)/share/drdmp_ros/config/stack_real.yaml
+# and, in a terminal of its own, the operator who resets the garment between rollouts:
+#   ros2 run drdmp_ros operator        (or: .venv/bin/python -m drdmp_ros.nodes.operator)
+# Only parameters differ from config/stack.yaml (topic names, joint names, clocks): see
+# ros/real.yaml and the README section "Real robots".
+name: real_learning
+params_file: ros/real.yaml
+nodes:
+  - name: executor
+    executable: executor
+    respawn: true
+  - name: vision_reward
+    executable: vision_reward
+    respawn: true
+  - name: learner
+    executable: learner
+    required: true
+  - name: recorder
+    executable: recorder
+    parameters:
+      output: drdmp_real/bag
+      topics: [/learner/rollout_request, /executor/rollout_result,
+               /executor/executed_trajectory, /joint_states, /camera/color/image_raw,
+               /camera/aligned_depth_to_color/image_raw, /camera/color/camera_info,
+               /vision_reward/reward, /learner/progress, /learner/policy_mean, /learner/omega]
