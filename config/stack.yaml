@@ -27,4 +27,4 @@ nodes:
       topics: [/learner/rollout_request, /executor/rollout_result,
                /executor/executed_trajectory, /camera/color/image_raw, /camera/depth/image_raw,
                /camera/color/camera_info, /vision_reward/reward, /learner/progress,
-               /learner/policy_mean, /learner/omega]
+               /learner/policy_mean, /learner/omega, /learner/settings]

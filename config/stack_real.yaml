@@ -25,4 +25,5 @@ nodes:
       topics: [/learner/rollout_request, /executor/rollout_result,
                /executor/executed_trajectory, /joint_states, /camera/color/image_raw,
                /camera/aligned_depth_to_color/image_raw, /camera/color/camera_info,
-               /vision_reward/reward, /learner/progress, /learner/policy_mean, /learner/omega]
+               /vision_reward/reward, /learner/progress, /learner/policy_mean, /learner/omega,
+               /learner/settings]

@@ -410,6 +410,43 @@ class Learner:
         self.history.append(info)
         return info
 
+    def latent_from_excitation(self, f) -> tuple[np.ndarray, np.ndarray]:
+        """Latent parameters whose excitation best matches given excitations (least squares).
+
+        Used to reuse rollouts recorded under another parameterisation (another method, Omega
+        or r): the excitation f_t a rollout applied is method-independent.
+
+        Parameters
+        ----------
+        f : ndarray, shape (K, Nt, d)
+
+        Returns
+        -------
+        params : ndarray, shape (K, n)
+        residual : ndarray, shape (K,)
+            Relative residual ``|f - f(params)| / |f|`` of each fit (0: exactly representable).
+        """
+        nt, d = self.dmp.n_steps, self.dmp.n_dims
+        f = as_array("f", f, shape=(None, nt, d), names=("K", "Nt", "d"))
+        n = self.mu_w.size
+        A = self.trajectories(np.eye(n)).f.reshape(n, nt * d).T  # (Nt d, n): f of unit samples
+        F = f.reshape(f.shape[0], -1).T  # (Nt d, K)
+        params = np.linalg.lstsq(A, F, rcond=None)[0].T
+        res = np.linalg.norm(A @ params.T - F, axis=0) / np.maximum(np.linalg.norm(F, axis=0),
+                                                                    1e-300)
+        return params, res
+
+    def observe(self, params, rewards) -> dict:
+        """Update from rollouts that were not sampled by :meth:`ask` (off-policy reuse).
+
+        Any pending batch is dropped; the rollouts ``params`` (K, n) with ``rewards`` (K,) or
+        (K, Nt) are treated as if this policy had sampled them (no importance weighting: REPS
+        then assumes they came from the current policy, see docs/bags.md).
+        """
+        params = as_array("params", params, shape=(None, self.mu_w.size), names=("K", "n"))
+        self._pending = self.trajectories(params)
+        return self.tell(rewards)
+
     def _pool(self):
         params = np.concatenate([b["params"] for b in self._buffer])
         R = np.concatenate([b["R"] for b in self._buffer])

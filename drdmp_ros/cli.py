@@ -45,6 +45,35 @@ def register(sub: argparse._SubParsersAction) -> None:
                    help="override a node parameter, e.g. --set learner.updates=2 (repeatable)")
     p.set_defaults(func=_cmd_stack)
 
+    p = sub.add_parser(
+        "learn",
+        help="rerun the policy updates of a recorded learning session from its bag",
+        description=(
+            "Rebuild the rollouts of a bag recorded by the stack (requests, rewards, settings) "
+            "and rerun the updates without a robot. With the recorded settings the updates are "
+            "reproduced exactly (checked against the recorded policy means); with another "
+            "method or other settings, the updates that method would make from the same "
+            "rollouts (off-policy: see docs/bags.md for the limits)."
+        ),
+    )
+    p.add_argument("--from-bag", metavar="DIR", dest="from_bag", help="bag directory")
+    p.add_argument("--method", choices=["dmp", "fixed", "cmu", "idr", "em", "pdr"],
+                   help="method (default: the recorded one)")
+    p.add_argument("--r", type=int, help="latent dimension (fixed, cmu, em)")
+    p.add_argument("--ns", type=int, help="number of coordination matrices")
+    p.add_argument("--mf", type=int, help="pDR-DMP parameter dimension")
+    p.add_argument("--eta", type=float, help="IDR threshold")
+    p.add_argument("--epsilon", type=float, help="REPS KL bound")
+    p.add_argument("--reuse", type=int, help="previous updates reused")
+    p.add_argument("--out", metavar="FILE.json", required=True, help="results JSON")
+    p.set_defaults(func=_cmd_learn)
+
+
+def _cmd_learn(args: argparse.Namespace) -> int:
+    from drdmp_ros._offline import learn_main
+
+    return learn_main(args)
+
 
 def _cmd_stack(args: argparse.Namespace) -> int:
     from drdmp_ros._stack import stack_main

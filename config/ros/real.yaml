@@ -42,6 +42,7 @@ learner:
     exit_when_done: true
     checkpoint_dir: drdmp_real/session
     wait_scene_ready: true             # answered by the operator node
+    min_progress_subscribers: 1        # the recorder: no rollout before it listens
     retry_period: 30.0
 recorder:
   ros__parameters:

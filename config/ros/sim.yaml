@@ -33,6 +33,7 @@ learner:
     exit_when_done: true
     checkpoint_dir: drdmp_run/session
     wait_scene_ready: true
+    min_progress_subscribers: 1         # the recorder: no rollout before it listens
 recorder:
   ros__parameters:
     use_sim_time: true

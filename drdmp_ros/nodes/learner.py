@@ -85,6 +85,9 @@ class LearnerNode(Node):
         self.scene_service = p("scene_ready_service", "/scene_ready", "std_srvs/Trigger to call")
         self.retry = p("retry_period", 10.0, "s before a request without answer is re-sent")
         self.penalty = p("reject_penalty", 10.0, "cost of a rollout the executor rejected")
+        self.min_progress_subs = p("min_progress_subscribers", 0,
+                                   "wait for this many ~/progress subscribers (a recorder) "
+                                   "before the first rollout")
         result_topic = p("result_topic", "/executor/rollout_result", "executor results")
         reward_topic = p("reward_topic", "/vision_reward/reward", "vision reward terms")
         try:
@@ -105,6 +108,7 @@ class LearnerNode(Node):
         self.pub_progress = self.create_publisher(String, "~/progress", RELIABLE)
         self.pub_mean = self.create_publisher(Float64MultiArray, "~/policy_mean", LATCHED)
         self.pub_omega = self.create_publisher(Float64MultiArray, "~/omega", LATCHED)
+        self.pub_settings = self.create_publisher(String, "~/settings", LATCHED)
         self.create_subscription(String, result_topic, guarded(self)(self.on_result), RELIABLE)
         self.create_subscription(String, reward_topic, guarded(self)(self.on_reward), RELIABLE)
         for name, cb in (("start", self.srv_start), ("pause", self.srv_pause),
@@ -114,6 +118,7 @@ class LearnerNode(Node):
         self.scene_client = self.create_client(Trigger, self.scene_service)
         self.session = self._open_session()
         self.add_on_set_parameters_callback(self.on_set_parameters)
+        self._publish_settings()
         self._publish_policy()
         self.create_timer(0.05, guarded(self)(self.tick),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -181,6 +186,7 @@ class LearnerNode(Node):
         self.settings = new
         lr = self.session.learner
         lr.config = dataclasses.replace(lr.config, eta=new["eta"], epsilon=new["epsilon"])
+        self._publish_settings()
         return SetParametersResult(successful=True)
 
     # ------------------------------------------------------------------ services
@@ -228,6 +234,8 @@ class LearnerNode(Node):
             if self.updates and self.session.epoch >= self.updates:
                 self._done()
                 return
+            if self.pub_progress.get_subscription_count() < self.min_progress_subs:
+                return  # e.g. the recorder has not subscribed yet: nothing may go unrecorded
             self.flight = {"req": self.session.next_request(), "result": None, "sent": 0.0,
                            "scene": None}
             self.stage = "scene" if self.wait_scene else "request"
@@ -338,10 +346,12 @@ class LearnerNode(Node):
         update = self.session.record(rid, r_t, info)
         self.flight, self.stage = None, "idle"
         prog = {"rollout_id": rid, "update": self.session.epoch, "return": float(np.sum(r_t)),
+                "r_t": r_t,
                 "received": self.session.received, "rollouts": len(self.session.requests),
                 "latent_dim": self.session.learner.latent_dim, **info}
         if update is not None:
             prog["update_info"] = update
+            prog["policy_mean"] = self.session.learner.mu_w
             self._publish_policy()
             self.get_logger().info(
                 f"update {update['update']}: return {update['reward_mean']:.4f} "
@@ -352,6 +362,12 @@ class LearnerNode(Node):
             self.get_logger().info(f"{rid}: return {prog['return']:.4f}")
         self.pub_progress.publish(json_message(prog))
         self.tick()  # start the next rollout now rather than at the next timer tick
+
+    def _publish_settings(self) -> None:
+        """The session's settings, latched: what ``drdmp learn --from-bag`` rebuilds it from."""
+        self.pub_settings.publish(json_message({"task": "cloth", **self.settings,
+                                                "reject_penalty": self.penalty,
+                                                "update": self.session.epoch}))
 
     def _publish_policy(self) -> None:
         lr = self.session.learner

@@ -26,7 +26,8 @@ def test_real_stack_has_no_simulator_and_only_parameters_differ():
 
 
 def test_real_stack_waits_for_the_operator_then_for_the_robot(tmp_path):
-    learner_opts = {"checkpoint_dir": str(tmp_path / "session"), "rollouts": 2}
+    learner_opts = {"checkpoint_dir": str(tmp_path / "session"), "rollouts": 2,
+                    "min_progress_subscribers": 0}  # no recorder here
     nodes = [NodeProcess("executor", {"execution_timeout": 3.0}, cwd=tmp_path, stack_file=REAL),
              NodeProcess("learner", learner_opts, cwd=tmp_path, stack_file=REAL)]
     op = None

@@ -86,12 +86,34 @@ def test_drdmp_stack_learns_like_the_in_process_loop_and_records_every_rollout(t
     assert len(by_topic["/camera/color/image_raw"]) >= done
     assert len(by_topic["/learner/policy_mean"]) == UPDATES + 1  # before, and after each update
 
+    # offline: the recorded updates are reproduced exactly from the bag, without a robot
+    replay = tmp_path / "replay.json"
+    out = subprocess.run([str(DRDMP), "learn", "--from-bag", str(bag_dir), "--out", str(replay)],
+                         env=ros_environment(), capture_output=True, text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(replay.read_text())
+    assert res["mode"] == "replay" and res["updates"] == UPDATES
+    assert res["policy_max_abs_diff"] == [0.0] * UPDATES
+    assert np.array_equal(res["final_policy_mean"], ref.mu_w)
+    # another method on the same rollouts: the standard DMP represents every recorded
+    # excitation exactly (Omega = I, same basis), and keeps r = d
+    other = tmp_path / "dmp.json"
+    out = subprocess.run([str(DRDMP), "learn", "--from-bag", str(bag_dir), "--method", "dmp",
+                          "--out", str(other)], env=ros_environment(), capture_output=True,
+                         text=True, timeout=300)
+    assert out.returncode == 0, out.stderr
+    res = json.loads(other.read_text())
+    assert res["mode"] == "off-policy" and res["final_latent_dim"] == 12
+    assert max(res["projection_residual"]) < 1e-9
+    assert [c["reward_mean"] for c in res["curve"][:-1]] == pytest.approx(
+        [h["reward_mean"] for h in ref.history], rel=1e-12)
+
 
 def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, reference):
     ref, _ = reference
     session_dir = tmp_path / "session"
     learner_opts = {"rollouts": K, "updates": UPDATES, "checkpoint_dir": str(session_dir),
-                    "retry_period": 3.0, "exit_when_done": True}
+                    "retry_period": 3.0, "exit_when_done": True, "min_progress_subscribers": 0}
     nodes = {n: NodeProcess(n, cwd=tmp_path) for n in ("sim_backend", "vision_reward")}
     nodes["executor"] = NodeProcess("executor", {"execution_timeout": 5.0}, cwd=tmp_path)
     nodes["learner"] = NodeProcess("learner", learner_opts, cwd=tmp_path)
