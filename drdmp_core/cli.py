@@ -19,12 +19,6 @@ class CLIError(Exception):
     """An error to report to the user as one line (exit code 2)."""
 
 
-def _cmd_demo(args: argparse.Namespace) -> int:
-    from drdmp_core._demo import run_demo
-
-    return run_demo(args)
-
-
 def _cmd_bench(args: argparse.Namespace) -> int:
     from drdmp_core._bench import run_benchmark, write_json
 
@@ -125,15 +119,6 @@ def _register_core(sub: argparse._SubParsersAction) -> None:
     s.add_argument("--jobs", type=_positive_int, default=2, help="worker processes (default 2)")
     s.add_argument("--quiet", action="store_true", help="no progress bar")
     s.set_defaults(func=_cmd_results)
-
-    p = sub.add_parser(
-        "demo",
-        help="the main job: a short simulated learning run (what `make demo` runs)",
-        description="Run the main demo and print its progress.",
-    )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--quick", action="store_true", help="a shorter run, for smoke tests")
-    p.set_defaults(func=_cmd_demo)
 
 
 def build_parser() -> argparse.ArgumentParser:

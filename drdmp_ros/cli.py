@@ -46,6 +46,23 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.set_defaults(func=_cmd_stack)
 
     p = sub.add_parser(
+        "demo",
+        help="the main job: the simulated ROS 2 stack learns the cloth fold (make demo)",
+        description=(
+            "Run config/stack.yaml (the simulated two-WAM backend, executor, vision reward, "
+            "IDR-DMP learner and recorder) for a few updates, printing progress, then write the "
+            "learning curve, the final coordination matrix and garment images to OUT/plots; the "
+            "bag is OUT/bag and the checkpoint OUT/session."
+        ),
+    )
+    p.add_argument("--updates", type=int, default=4, help="policy updates (default 4)")
+    p.add_argument("--rollouts", type=int, default=12, help="rollouts per update (default 12)")
+    p.add_argument("--seed", type=int, default=0, help="learner seed (default 0)")
+    p.add_argument("--out", default="drdmp_run", help="output directory (default drdmp_run)")
+    p.add_argument("--config", metavar="FILE", help="stack config (default config/stack.yaml)")
+    p.set_defaults(func=_cmd_demo)
+
+    p = sub.add_parser(
         "learn",
         help="rerun the policy updates of a recorded learning session from its bag",
         description=(
@@ -67,6 +84,12 @@ def register(sub: argparse._SubParsersAction) -> None:
     p.add_argument("--reuse", type=int, help="previous updates reused")
     p.add_argument("--out", metavar="FILE.json", required=True, help="results JSON")
     p.set_defaults(func=_cmd_learn)
+
+
+def _cmd_demo(args: argparse.Namespace) -> int:
+    from drdmp_ros._demo import run_demo
+
+    return run_demo(args)
 
 
 def _cmd_learn(args: argparse.Namespace) -> int:

@@ -1,0 +1,125 @@
+"""The main job (``make demo`` / ``drdmp demo``): the simulated stack learns the cloth fold.
+
+Runs config/stack.yaml (sim_backend, executor, vision_reward, learner with IDR-DMP, recorder)
+for a few updates, then summarises the recorded bag: the learning curve, the final coordination
+matrix and the garment images of the first and of the best last rollout, under ``OUT/plots``.
+"""
+
+from __future__ import annotations
+
+import json
+import shutil
+import sys
+from pathlib import Path
+
+import numpy as np
+
+__all__ = ["report_run", "run_demo"]
+
+
+def _read(bag_dir) -> dict:
+    from drdmp_ros._images import image_to_array
+    from drdmp_ros._msgs import multiarray_to_array, time_to_ns
+    from drdmp_ros.bag import BagReader
+
+    rollouts, omega, images, rewards = {}, None, {}, {}
+    with BagReader(bag_dir) as bag:
+        for m in bag.messages(["/learner/progress", "/learner/omega", "/vision_reward/reward",
+                               "/camera/color/image_raw"]):
+            if m.topic == "/learner/progress":
+                obj = json.loads(m.msg.data)
+                if "rollout_id" in obj:
+                    rollouts.setdefault(obj["rollout_id"], obj)
+            elif m.topic == "/learner/omega":
+                omega = multiarray_to_array(m.msg)
+            elif m.topic == "/vision_reward/reward":
+                obj = json.loads(m.msg.data)
+                rewards[obj["rollout_id"]] = obj
+            else:
+                images[time_to_ns(m.msg.header.stamp)] = image_to_array(m.msg)[0]
+    return {"rollouts": rollouts, "omega": omega, "images": images, "rewards": rewards}
+
+
+def report_run(bag_dir, out_dir) -> list[Path]:
+    """Plots of a recorded learning run; returns the files written."""
+    import cv2
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from drdmp_core._experiments import _plot_omegas
+    from drdmp_ros._msgs import time_to_ns
+
+    run = _read(bag_dir)
+    out = Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    by_update: dict[int, list[tuple[str, float]]] = {}
+    for rid, p in run["rollouts"].items():
+        by_update.setdefault(int(rid[1:5]), []).append((rid, p["return"]))
+    ups = sorted(by_update)
+    fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
+    for u in ups:
+        ax.plot([u] * len(by_update[u]), [r for _, r in by_update[u]], ".", color="0.6", ms=4)
+    mean = [np.mean([r for _, r in by_update[u]]) for u in ups]
+    std = [np.std([r for _, r in by_update[u]]) for u in ups]
+    ax.errorbar(ups, mean, yerr=std, fmt="o-", capsize=3, label="mean ± std of the rollouts")
+    ax.set_xlabel("policy update (epoch)")
+    ax.set_ylabel("return R = -(R_acc + R_color + R_depth)")
+    ax.set_title("simulated two-WAM cloth fold, ROS 2 stack (IDR-DMP)")
+    ax.grid(alpha=0.3)
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    files = [out / "learning_curve.png"]
+    fig.savefig(files[0])
+    plt.close(fig)
+    if run["omega"] is not None:
+        files.append(_plot_omegas({"IDR-DMP": run["omega"]}, out / "omega.png"))
+    executed = [(rid, p["return"]) for rid, p in sorted(run["rollouts"].items())
+                if rid in run["rewards"] and run["rewards"][rid].get("image_stamp")]
+    if executed:
+        last = max(int(rid[1:5]) for rid, _ in executed)
+        best = max((x for x in executed if int(x[0][1:5]) == last), key=lambda x: x[1])
+        for name, rid in (("first", executed[0][0]), ("best_last_update", best[0])):
+            stamp = time_to_ns(run["rewards"][rid]["image_stamp"])
+            if stamp in run["images"]:
+                path = out / f"{name}_{rid}_color.png"
+                cv2.imwrite(str(path), cv2.cvtColor(run["images"][stamp], cv2.COLOR_RGB2BGR))
+                files.append(path)
+    for u in ups:
+        rs = [r for _, r in by_update[u]]
+        print(f"update {u}: {len(rs)} rollouts, return {np.mean(rs):.4f} ± {np.std(rs):.4f}")
+    return files
+
+
+def run_demo(args) -> int:
+    """Run the stack for ``args.updates`` updates into ``args.out``, then write the plots."""
+    from drdmp_ros._stack import load_stack, run_stack
+
+    out = Path(args.out).resolve()
+    for sub in ("session", "bag"):
+        if (out / sub).exists():
+            print(f"demo: replacing the previous demo output {out / sub}")
+            shutil.rmtree(out / sub)
+    overrides = {"learner": {"updates": args.updates, "rollouts": args.rollouts,
+                             "seed": args.seed, "checkpoint_dir": str(out / "session")},
+                 "recorder": {"output": str(out / "bag")}}
+    try:
+        stack = load_stack(args.config, overrides)
+    except (ValueError, FileNotFoundError) as exc:
+        print(f"drdmp demo: {exc}", file=sys.stderr)
+        return 2
+    print(f"demo: the simulated two-WAM stack learns the cloth fold with IDR-DMP, "
+          f"{args.updates} updates x {args.rollouts} rollouts (Ctrl-C stops it cleanly)")
+    code = run_stack(stack)
+    if code != 0:
+        print(f"demo: the stack stopped with code {code}", file=sys.stderr)
+        return code
+    from drdmp_ros.bag import bag_info, format_bag_info
+
+    files = report_run(out / "bag", out / "plots")
+    print(format_bag_info(bag_info(out / "bag")))
+    print("demo: wrote " + ", ".join(str(f) for f in files))
+    print(f"demo: checkpoint {out / 'session'}; rerun the updates offline with "
+          f"`drdmp learn --from-bag {out / 'bag'} --out replay.json`")
+    return 0
