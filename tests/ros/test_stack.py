@@ -148,3 +148,20 @@ def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, ref
             n.stop()
     assert "Traceback" not in nodes["sim_backend"].output
     assert os.path.isdir(session_dir)
+
+
+def test_main_job_drdmp_demo_writes_bag_checkpoint_and_plots(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.run([str(DRDMP), "demo", "--updates", "1", "--rollouts", "3", "--out",
+                           str(out)], cwd=tmp_path, env=ros_environment(), capture_output=True,
+                          text=True, timeout=600)
+    text = proc.stdout + proc.stderr
+    assert proc.returncode == 0, text[-4000:]
+    assert "update 0: 3 rollouts" in text
+    assert LearningSession.open(out / "session").epoch == 1
+    assert (out / "bag" / "metadata.yaml").is_file()
+    import cv2
+
+    curve = cv2.imread(str(out / "plots" / "learning_curve.png"))
+    assert curve is not None and curve.shape[0] > 100
+    assert (out / "plots" / "omega.png").is_file()
