@@ -298,6 +298,10 @@ def test_banded_and_dense_solvers_agree(monkeypatch):
     banded = run()
     _cloth._cached_factor.cache_clear()
     assert not _cloth._cached_factor(P, 0.005, True).dense
+    # leave no banded factor behind: later simulations in this process must use the default
+    # solver, or their last bits differ from those of a fresh process (tests/ros/test_stack.py)
+    monkeypatch.undo()
+    _cloth._cached_factor.cache_clear()
     np.testing.assert_allclose(banded, dense, atol=1e-8)
 
 

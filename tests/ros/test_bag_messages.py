@@ -9,6 +9,7 @@ from __future__ import annotations
 import numpy as np
 from builtin_interfaces.msg import Duration, Time
 from diagnostic_msgs.msg import DiagnosticArray, DiagnosticStatus, KeyValue
+from rosgraph_msgs.msg import Clock
 from sensor_msgs.msg import CameraInfo, Image, JointState, RegionOfInterest
 from std_msgs.msg import Float64MultiArray, Header, MultiArrayDimension, MultiArrayLayout, String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
@@ -29,6 +30,7 @@ STACK_TOPICS = {
     "/drdmp/stamp": "builtin_interfaces/msg/Time",
     "/drdmp/elapsed": "builtin_interfaces/msg/Duration",
     "/diagnostics": "diagnostic_msgs/msg/DiagnosticArray",
+    "/clock": "rosgraph_msgs/msg/Clock",
 }
 
 
@@ -121,6 +123,8 @@ def stack_message(topic: str, i: int, width: int = 320, height: int = 240):
         return stamp
     if topic == "/drdmp/elapsed":
         return Duration(sec=i, nanosec=i * 1000)
+    if topic == "/clock":
+        return Clock(clock=stamp)
     if topic == "/diagnostics":
         return DiagnosticArray(
             header=Header(stamp=stamp),
