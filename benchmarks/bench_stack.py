@@ -56,7 +56,7 @@ def in_process(k: int, tmp: Path) -> tuple[list[float], list[str]]:
     return [b - a for a, b in itertools.pairwise(stamps)], status
 
 
-def stack(k: int, tmp: Path) -> tuple[list[float], list[str]]:
+def stack(k: int, tmp: Path, js_rate: float | None = None) -> tuple[list[float], list[str]]:
     from stack_processes import NodeProcess
 
     from drdmp_ros._env import ensure_ros_environment
@@ -67,7 +67,9 @@ def stack(k: int, tmp: Path) -> tuple[list[float], list[str]]:
     from std_msgs.msg import String
     from std_srvs.srv import Trigger
 
-    nodes = [NodeProcess(n, cwd=tmp) for n in ("sim_backend", "executor", "vision_reward")]
+    sim_opts = {} if js_rate is None else {"joint_state_rate": js_rate}
+    nodes = [NodeProcess("sim_backend", sim_opts, cwd=tmp)]
+    nodes += [NodeProcess(n, cwd=tmp) for n in ("executor", "vision_reward")]
     nodes.append(NodeProcess("learner", {"rollouts": k, "updates": 1, "autostart": False,
                                          "checkpoint_dir": str(tmp / "stack")}, cwd=tmp))
     rclpy.init()
@@ -105,11 +107,13 @@ def stack(k: int, tmp: Path) -> tuple[list[float], list[str]]:
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--rollouts", type=int, default=12, help="rollouts of the one update timed")
+    ap.add_argument("--joint-state-rate", type=float, default=None,
+                    help="sim_backend's joint_state_rate (default: config/ros/sim.yaml's)")
     args = ap.parse_args()
     with tempfile.TemporaryDirectory() as tmp:
         tmp = Path(tmp)
         a, sa = in_process(args.rollouts, tmp)
-        b, sb = stack(args.rollouts, tmp)
+        b, sb = stack(args.rollouts, tmp, args.joint_state_rate)
     if sa != sb:
         print(f"warning: the runs executed different rollouts: {sa} vs {sb}")
     done_a = [dt for dt, s in zip(a, sa, strict=True) if s == "done"][1:]

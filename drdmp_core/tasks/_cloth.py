@@ -295,7 +295,8 @@ class ClothFoldTask:
         qdd = np.gradient(np.gradient(q, dt, axis=0), dt, axis=0)
         return self.config.acc_weight * (qdd**2).sum(axis=1) * dt
 
-    def simulate(self, q, dt: float, rng: np.random.Generator, timings: dict | None = None):
+    def simulate(self, q, dt: float, rng: np.random.Generator, timings: dict | None = None,
+                 on_tracked=None):
         """Track ``q`` (from its first sample) and let the garment follow, fall and settle.
 
         Parameters
@@ -307,6 +308,9 @@ class ClothFoldTask:
             The garment's initial perturbation.
         timings : dict, optional
             Receives the seconds spent in ``"tracking"`` and ``"cloth"``.
+        on_tracked : callable, optional
+            Called with the TrackingResult as soon as the arms' motion is simulated, before the
+            garment (a simulator node publishes the joint states meanwhile).
 
         Returns
         -------
@@ -321,6 +325,8 @@ class ClothFoldTask:
         t0 = time.perf_counter()
         tr = track(self.scene, q, dt, q[0])
         t1 = time.perf_counter()
+        if on_tracked is not None:
+            on_tracked(tr)
         step = max(1, round(self.config.cloth_dt / tr.dt))
         G = self.scene.gripper_poses(tr.q[::step])[:, :, :3, 3]  # (T, 2, 3)
         cloth = Cloth.hanging(self.cloth_params, G[0, 0], G[0, 1], rng, table=self.table)

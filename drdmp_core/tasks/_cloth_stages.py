@@ -137,7 +137,7 @@ def episode_seed(seed: int, q, dt: float) -> list[int]:
             *(int.from_bytes(h[4 * i: 4 * i + 4], "little") for i in range(4))]
 
 
-def simulate_episode(task, q, dt: float, seed: int) -> Episode:
+def simulate_episode(task, q, dt: float, seed: int, on_tracked=None) -> Episode:
     """Simulator stage: track ``q`` from its first sample, drape and release the garment, render.
 
     Parameters
@@ -148,9 +148,11 @@ def simulate_episode(task, q, dt: float, seed: int) -> Episode:
     dt : float
     seed : int
         Simulator seed (see :func:`episode_seed`).
+    on_tracked : callable, optional
+        ``on_tracked(tracking)`` once the arms' motion is simulated, before the garment.
     """
     rng = np.random.default_rng(episode_seed(seed, q, dt))
-    tr, cloth = task.simulate(q, dt, rng)
+    tr, cloth = task.simulate(q, dt, rng, on_tracked=on_tracked)
     rgb, depth = task.render(cloth, rng)
     return Episode(tracking=tr, cloth_x=cloth.x.copy(), rgb=rgb, depth=depth)
 

@@ -193,19 +193,24 @@ class SimBackend(Node):
                 return
             Q[:, self.arms[arm][1]] = q
         dt = step_from_ns(t[-1], t.size)
-        t0 = time.perf_counter()
-        ep = simulate_episode(self.task, Q, dt, self.seed)
-        wall = time.perf_counter() - t0
         start = max(stamp, arrived)  # the motion starts at its stamp, or on arrival if later
-        tr = ep.tracking
-        step = max(1, round(1.0 / (self.js_rate * tr.dt)))
         total = int(t[-1])
-        keep = [k for k in range(0, tr.t.size, step) if tr.t[k] * 1e9 < total]
-        for k in keep:
-            self._publish_state(start + round(tr.t[k] * 1e9), tr.q[k], tr.qd[k])
-        k_end = int(np.argmin(np.abs(tr.t * 1e9 - total)))
-        self._publish_state(start + total, tr.q[k_end], tr.qd[k_end])
-        self.q = tr.q[k_end].copy()
+
+        def publish_motion(tr) -> None:
+            # the joint states go out as soon as the arms' motion is simulated, so that the
+            # executor processes them while the garment is being simulated
+            step = max(1, round(1.0 / (self.js_rate * tr.dt)))
+            for k in range(0, tr.t.size, step):
+                if tr.t[k] * 1e9 < total:
+                    self._publish_state(start + round(tr.t[k] * 1e9), tr.q[k], tr.qd[k])
+            k_end = int(np.argmin(np.abs(tr.t * 1e9 - total)))
+            self._publish_state(start + total, tr.q[k_end], tr.qd[k_end])
+            self.q = tr.q[k_end].copy()
+
+        t0 = time.perf_counter()
+        ep = simulate_episode(self.task, Q, dt, self.seed, on_tracked=publish_motion)
+        wall = time.perf_counter() - t0
+        tr = ep.tracking
         shot = start + total + round(self.task.config.settle_time * 1e9)
         self._set_time(shot)
         self._publish_images(ep, shot)
