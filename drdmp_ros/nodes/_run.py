@@ -11,6 +11,7 @@ from drdmp_ros._env import ensure_ros_environment
 ensure_ros_environment()
 
 import rclpy  # noqa: E402
+from rclpy.exceptions import ParameterException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
@@ -20,7 +21,8 @@ def spin_node(prog: str, factory, argv: list[str] | None = None) -> int:
 
     The node may set ``node.exit_code`` (an int) to stop spinning (e.g. a learner that has
     finished its epochs) and may define ``node.close()``, called before the node is destroyed.
-    A ``ValueError`` from ``factory`` (bad parameters) is printed as one line, exit code 2.
+    A ``ValueError`` or rclpy ``ParameterException`` from ``factory`` (bad parameters, e.g. of
+    the wrong type) is printed as one line, exit code 2.
     SIGINT and SIGTERM end the loop cleanly with exit code 0.
     """
     stop = {"signal": None}
@@ -36,7 +38,7 @@ def spin_node(prog: str, factory, argv: list[str] | None = None) -> int:
     try:
         try:
             node = factory()
-        except (ValueError, FileNotFoundError) as exc:
+        except (ValueError, FileNotFoundError, ParameterException) as exc:
             print(f"{prog}: {exc}", file=sys.stderr, flush=True)
             return 2
         executor = SingleThreadedExecutor()

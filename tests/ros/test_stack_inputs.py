@@ -202,3 +202,18 @@ def test_learner_ignores_unasked_rollouts_and_validates_parameters(stack):
     assert session.received == 0 and session.epoch == 0
     assert session.learner.config.epsilon == 0.3
     assert learner.alive()
+
+
+@pytest.mark.parametrize("name, params, word", [
+    ("learner", {"method": "xyz"}, "method: expected one of"),
+    ("learner", {"rollouts": "abc"}, "expecting type 'INTEGER'"),
+    ("learner", {"epsilon": -1.0}, "epsilon"),
+    ("executor", {"envelope_mode": "fast"}, "envelope_mode"),
+    ("sim_backend", {"depth_encoding": "8UC1"}, "depth_encoding"),
+])
+def test_bad_parameters_stop_a_node_with_one_readable_line(tmp_path, name, params, word):
+    node = NodeProcess(name, {**params, "checkpoint_dir": str(tmp_path / "s")}
+                       if name == "learner" else params, cwd=tmp_path)
+    assert node.proc.wait(timeout=120) == 2
+    node.wait_for(word, timeout=30)
+    assert "Traceback" not in node.output, node.output
