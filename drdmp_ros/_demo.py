@@ -54,16 +54,26 @@ def report_run(bag_dir, out_dir) -> list[Path]:
     run = _read(bag_dir)
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    by_update: dict[int, list[tuple[str, float]]] = {}
+    by_update: dict[int, list[tuple[str, float, bool]]] = {}
     for rid, p in run["rollouts"].items():
-        by_update.setdefault(int(rid[1:5]), []).append((rid, p["return"]))
+        by_update.setdefault(int(rid[1:5]), []).append(
+            (rid, p["return"], p.get("status") == "rejected"))
     ups = sorted(by_update)
     fig, ax = plt.subplots(figsize=(7.0, 4.2), dpi=120)
     for u in ups:
-        ax.plot([u] * len(by_update[u]), [r for _, r in by_update[u]], ".", color="0.6", ms=4)
-    mean = [np.mean([r for _, r in by_update[u]]) for u in ups]
-    std = [np.std([r for _, r in by_update[u]]) for u in ups]
-    ax.errorbar(ups, mean, yerr=std, fmt="o-", capsize=3, label="mean ± std of the rollouts")
+        done = [r for _, r, rej in by_update[u] if not rej]
+        rej = [r for _, r, rej in by_update[u] if rej]
+        ax.plot([u] * len(done), done, ".", color="0.55", ms=5,
+                label="executed rollout" if u == ups[0] else None)
+        ax.plot([u] * len(rej), rej, "x", color="tab:red", ms=6,
+                label="rejected by the safety envelope" if u == ups[0] else None)
+    mean = [np.mean([r for _, r, _ in by_update[u]]) for u in ups]
+    ax.plot(ups, mean, "o-", color="tab:blue", label="mean return (what REPS sees)")
+    ex = [(u, np.mean([r for _, r, rej in by_update[u] if not rej])) for u in ups
+          if any(not rej for _, _, rej in by_update[u])]
+    ax.plot([u for u, _ in ex], [m for _, m in ex], "s--", color="tab:green",
+            label="mean of the executed rollouts")
+    ax.set_xticks(ups)
     ax.set_xlabel("policy update (epoch)")
     ax.set_ylabel("return R = -(R_acc + R_color + R_depth)")
     ax.set_title("simulated two-WAM cloth fold, ROS 2 stack (IDR-DMP)")
@@ -87,8 +97,10 @@ def report_run(bag_dir, out_dir) -> list[Path]:
                 cv2.imwrite(str(path), cv2.cvtColor(run["images"][stamp], cv2.COLOR_RGB2BGR))
                 files.append(path)
     for u in ups:
-        rs = [r for _, r in by_update[u]]
-        print(f"update {u}: {len(rs)} rollouts, return {np.mean(rs):.4f} ± {np.std(rs):.4f}")
+        rs = [r for _, r, _ in by_update[u]]
+        done = [r for _, r, rej in by_update[u] if not rej]
+        print(f"update {u}: {len(rs)} rollouts, return {np.mean(rs):.4f} ± {np.std(rs):.4f}; "
+              f"{len(done)} executed" + (f", their mean {np.mean(done):.4f}" if done else ""))
     return files
 
 
