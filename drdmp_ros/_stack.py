@@ -49,10 +49,16 @@ class NodeSpec:
         if params_file is not None:
             args += ["--params-file", str(params_file)]
         for key, value in self.parameters.items():
-            args += ["-p", f"{key}:={yaml.safe_dump(value, default_flow_style=True).strip()}"]
+            args += ["-p", f"{key}:={_yaml_value(value)}"]
         for src, dst in self.remappings.items():
             args += ["-r", f"{src}:={dst}"]
         return args
+
+
+def _yaml_value(value) -> str:
+    """One-line YAML of a parameter value, as ``-p name:=value`` takes it."""
+    text = yaml.safe_dump(value, default_flow_style=True, width=10**9).strip()
+    return text.removesuffix("\n...").strip()  # scalars end with a document-end marker
 
 
 @dataclass
