@@ -16,6 +16,9 @@ executor:
     # rad/s^2, the same for both arms (a project choice: Barrett publishes no acceleration
     # limits; the scripted demonstration peaks at 6.8 rad/s^2)
     acceleration_limits: [10.0, 10.0, 10.0, 10.0, 10.0, 10.0, 10.0]
+    # wall-clock s beyond the motion's duration before a rollout the simulator never executed
+    # (e.g. a lost trajectory message) is reported failed and retried; the simulator is fast
+    execution_timeout: 5.0
 vision_reward:
   ros__parameters:
     use_sim_time: true

@@ -16,14 +16,17 @@ from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 
-def spin_node(prog: str, factory, argv: list[str] | None = None) -> int:
+def spin_node(prog: str, factory, argv: list[str] | None = None, *,
+              events_executor: bool = False) -> int:
     """Create a node with ``factory()`` and spin it; return the process exit code.
 
     The node may set ``node.exit_code`` (an int) to stop spinning (e.g. a learner that has
     finished its epochs) and may define ``node.close()``, called before the node is destroyed.
     A ``ValueError`` or rclpy ``ParameterException`` from ``factory`` (bad parameters, e.g. of
     the wrong type) is printed as one line, exit code 2.
-    SIGINT and SIGTERM end the loop cleanly with exit code 0.
+    SIGINT and SIGTERM end the loop cleanly with exit code 0. ``events_executor`` spins with
+    rclpy's EventsExecutor (experimental in Jazzy; about 3x less overhead per callback than the
+    SingleThreadedExecutor, which matters for bursts of joint states).
     """
     stop = {"signal": None}
 
@@ -41,7 +44,12 @@ def spin_node(prog: str, factory, argv: list[str] | None = None) -> int:
         except (ValueError, FileNotFoundError, ParameterException) as exc:
             print(f"{prog}: {exc}", file=sys.stderr, flush=True)
             return 2
-        executor = SingleThreadedExecutor()
+        if events_executor:
+            from rclpy.experimental import EventsExecutor
+
+            executor = EventsExecutor()
+        else:
+            executor = SingleThreadedExecutor()
         executor.add_node(node)
         while stop["signal"] is None and rclpy.ok():
             executor.spin_once(timeout_sec=0.05)

@@ -271,7 +271,7 @@ class Executor(Node):
 
 
 def main(args: list[str] | None = None) -> int:
-    return spin_node("executor", Executor, args)
+    return spin_node("executor", Executor, args, events_executor=True)
 
 
 if __name__ == "__main__":

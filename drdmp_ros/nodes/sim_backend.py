@@ -4,8 +4,10 @@ The node stands in for two ros2_control joint_trajectory_controllers and an RGB-
 
 - subscribes trajectory_msgs/JointTrajectory on ``/<arm>/joint_trajectory_controller/
   joint_trajectory`` for each arm; the two arms' trajectories of a rollout carry the same
-  header.stamp (their common start) and are executed together; an arm without a trajectory
-  within ``pair_timeout`` holds its position;
+  header.stamp (their common start) and are executed together; a trajectory whose partner does
+  not arrive within ``pair_timeout`` is rejected (the simulated garment couples the arms, and a
+  lost message must not turn into a different episode: the executor times out and the learner
+  retries);
 - simulates the episode with drdmp_core (:func:`drdmp_core.tasks._cloth_stages.
   simulate_episode`: computed-torque tracking at 500 Hz, the garment held, released and
   settled, the rooftop camera), seeded from ``seed`` and the commanded trajectory;
@@ -73,7 +75,7 @@ class SimBackend(Node):
         depth = p("depth_topic", "/camera/depth/image_raw", "depth image output")
         info = p("camera_info_topic", "/camera/color/camera_info", "CameraInfo output")
         self.depth_encoding = p("depth_encoding", "32FC1", "'32FC1' (m) or '16UC1' (mm)")
-        self.pair_timeout = p("pair_timeout", 0.5, "s to wait for the other arm's trajectory")
+        self.pair_timeout = p("pair_timeout", 1.0, "s to wait for the other arm's trajectory")
         self.start_tol = p("start_tolerance", 0.05, "rad: largest start deviation accepted")
         self.publish_clock = p("publish_clock", True, "publish /clock (simulated time)")
         if self.depth_encoding not in ("32FC1", "16UC1"):
@@ -126,7 +128,16 @@ class SimBackend(Node):
         self.pub_js.publish(joint_state(self.names, self.q, np.zeros_like(self.q), self.sim_ns))
         for _, _, _, received, _ in list(self.pending.values()):
             if time.monotonic() - received > self.pair_timeout:
-                self._execute()
+                # the garment couples the arms: one arm alone would tear or drop it, and a
+                # lost message must not become a different episode. Nothing moves; the
+                # executor times out and the learner retries the rollout.
+                missing = sorted(set(self.arms) - set(self.pending))
+                self.rejected += 1
+                self.get_logger().warning(
+                    f"rejected the trajectory of {sorted(self.pending)}: no trajectory for "
+                    f"{missing} with the same stamp within {self.pair_timeout:g} s (the "
+                    f"simulated garment needs both arms); nothing moves")
+                self.pending.clear()
                 break
 
     # ------------------------------------------------------------------ services
@@ -180,10 +191,6 @@ class SimBackend(Node):
 
         pend, self.pending = self.pending, {}
         stamp, _, t, _, arrived = next(iter(pend.values()))
-        if len(pend) < len(self.arms):
-            self.get_logger().warning(
-                f"only {sorted(pend)} received a trajectory within {self.pair_timeout:g} s; "
-                f"{sorted(set(self.arms) - set(pend))} hold their position")
         Q = np.repeat(self.q[None], t.size, axis=0)
         for arm, (_, q, t_arm, _, _) in pend.items():
             if t_arm.size != t.size or t_arm[-1] != t[-1]:

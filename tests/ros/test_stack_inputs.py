@@ -136,6 +136,10 @@ def test_bad_trajectories_are_rejected_by_the_simulator(stack):
         client.traj.publish(msg)
         line = sim.wait_for(r"rejected trajectory for left_wam", count=i + 1, timeout=DEADLINE)
         assert reason in line, (reason, line)
+    # a valid trajectory for one arm only: the simulated garment needs both, nothing moves
+    client.traj.publish(joint_trajectory(arm.joint_names, q, 10**9, 0))
+    line = sim.wait_for(r"rejected the trajectory of \['left_wam'\]", timeout=DEADLINE)
+    assert "no trajectory for ['right_wam']" in line
     assert sim.count(r"episode \d+:") == 0  # nothing moved
     res = client.call(Trigger, "/sim_backend/reset", Trigger.Request())
     assert res.success and sim.alive()
