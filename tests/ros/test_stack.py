@@ -140,7 +140,12 @@ def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, ref
         assert before >= 1
         final = LearningSession.open(session_dir)
         assert final.duplicates == 0
-        assert_same_policy(final.learner, ref)
+        try:
+            assert_same_policy(final.learner, ref)
+        except AssertionError:
+            for name, n in nodes.items():
+                print(f"----- {name}\n{n.output[-6000:]}")
+            raise
         for n in ("sim_backend", "vision_reward", "executor"):
             assert nodes[n].alive(), nodes[n].output[-2000:]
     finally:
