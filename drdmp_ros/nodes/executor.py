@@ -11,9 +11,10 @@ For each rollout request of the learner (``request_topic``, JSON, docs/ros_stack
 3. publishes one trajectory_msgs/JointTrajectory per arm, on the topics a ros2_control
    joint_trajectory_controller listens on, both stamped with the same start time;
 4. waits until joint states stamped at or after the trajectory's end have arrived for every
-   joint (or ``execution_timeout`` wall-clock seconds beyond the trajectory's duration:
-   status ``failed``). Stamps are ROS time: wall time on real robots, the simulator's /clock
-   with ``use_sim_time`` (the simulator runs faster than real time);
+   joint, with the robot within ``goal_tolerance`` of the goal (or ``execution_timeout``
+   wall-clock seconds beyond the trajectory's duration: status ``failed``). Stamps are ROS
+   time: wall time on real robots, the simulator's /clock with ``use_sim_time`` (the simulator
+   runs faster than real time);
 5. publishes the executed trajectory (the joint states received, sample-and-hold over joints)
    and the rollout result: status, reason, the per-step acceleration cost, timing.
 
@@ -83,6 +84,7 @@ class Executor(Node):
         acc = list(p("acceleration_limits", [10.0] * 7, "rad/s^2 per joint (7: both arms, or 14)"))
         vel = list(p("velocity_limits", [0.0], "rad/s per joint (7 or 14); [0.0] = the URDF's"))
         self.start_tol = p("start_tolerance", 0.05, "rad: largest start deviation accepted")
+        self.goal_tol = p("goal_tolerance", 0.1, "rad: largest final deviation of a done rollout")
         self.start_wait = p("start_wait", 2.0, "s to wait for joint states at the start before "
                             "reporting that the robot is elsewhere")
         self.lead = p("start_lead", 0.1, "s between publishing and the trajectory's start")
@@ -189,11 +191,23 @@ class Executor(Node):
                 self._finish(a, "failed", f"no controller subscribed for {deaf}" if deaf else
                              "no joint states received for every joint")
             return
-        if all(n in self.latest and self.latest[n][0] >= a["end"] for n in self.names):
-            self._finish(a, "done", "")
-        elif waited > a["plan"].total_ns * 1e-9 + self.timeout:
-            self._finish(a, "failed", f"the robot did not report reaching the trajectory's end "
-                                      f"within {self.timeout:g} s")
+        at_end = all(n in self.latest and self.latest[n][0] >= a["end"] for n in self.names)
+        if at_end:
+            # the end time alone could be another motion's (e.g. one a killed executor sent,
+            # whose states arrive now): the robot must also be at this trajectory's goal
+            miss = np.abs(self._current() - a["plan"].q[-1])
+            if miss.max() <= self.goal_tol:
+                self._finish(a, "done", "")
+                return
+        if waited > a["plan"].total_ns * 1e-9 + self.timeout:
+            if at_end:
+                j = int(np.argmax(miss))
+                why = (f"the robot ended {miss[j]:.3f} rad from the goal at joint "
+                       f"{self.names[j]} (goal_tolerance {self.goal_tol:g})")
+            else:
+                why = f"the robot did not report reaching the trajectory's end within " \
+                      f"{self.timeout:g} s"
+            self._finish(a, "failed", why)
 
     def _begin(self, req) -> None:
         from drdmp_core.tasks._cloth_stages import plan_rollout
