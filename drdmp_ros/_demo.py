@@ -19,7 +19,7 @@ __all__ = ["report_run", "run_demo"]
 
 def _read(bag_dir) -> dict:
     from drdmp_ros._images import image_to_array
-    from drdmp_ros._msgs import multiarray_to_array, time_to_ns
+    from drdmp_ros._msgs import multiarray_to_array, stamp_to_ns
     from drdmp_ros.bag import BagReader
 
     rollouts, omega, images, rewards = {}, None, {}, {}
@@ -36,7 +36,7 @@ def _read(bag_dir) -> dict:
                 obj = json.loads(m.msg.data)
                 rewards[obj["rollout_id"]] = obj
             else:
-                images[time_to_ns(m.msg.header.stamp)] = image_to_array(m.msg)[0]
+                images[stamp_to_ns(m.msg.header.stamp)] = image_to_array(m.msg)[0]
     return {"rollouts": rollouts, "omega": omega, "images": images, "rewards": rewards}
 
 
@@ -49,7 +49,7 @@ def report_run(bag_dir, out_dir) -> list[Path]:
     import matplotlib.pyplot as plt
 
     from drdmp_core._experiments import _plot_omegas
-    from drdmp_ros._msgs import time_to_ns
+    from drdmp_ros._msgs import dict_to_stamp, stamp_to_ns
 
     run = _read(bag_dir)
     out = Path(out_dir)
@@ -91,7 +91,7 @@ def report_run(bag_dir, out_dir) -> list[Path]:
         last = max(int(rid[1:5]) for rid, _ in executed)
         best = max((x for x in executed if int(x[0][1:5]) == last), key=lambda x: x[1])
         for name, rid in (("first", executed[0][0]), ("best_last_update", best[0])):
-            stamp = time_to_ns(run["rewards"][rid]["image_stamp"])
+            stamp = stamp_to_ns(dict_to_stamp(run["rewards"][rid]["image_stamp"]))
             if stamp in run["images"]:
                 path = out / f"{name}_{rid}_color.png"
                 cv2.imwrite(str(path), cv2.cvtColor(run["images"][stamp], cv2.COLOR_RGB2BGR))

@@ -14,9 +14,7 @@ encoding      array                  meaning
 ``16UC1``     uint16 (H, W)          depth in millimetres (``drdmp_core.depth_from_16uc1``)
 ============  =====================  ===================================================
 
-Stamps: :func:`stamp_to_ns` / :func:`ns_to_stamp` convert ``builtin_interfaces/Time`` to and from
-integer nanoseconds, :func:`stamp_to_dict` / :func:`dict_to_stamp` to and from the JSON form
-``{"sec": S, "nanosec": N}`` of the stack's messages (docs/ros_stack.md).
+Stamps are converted by :mod:`drdmp_ros._msgs` (``ns_to_stamp``, ``stamp_to_ns``, ...).
 """
 
 from __future__ import annotations
@@ -27,16 +25,14 @@ import numpy as np
 from builtin_interfaces.msg import Time
 from sensor_msgs.msg import CameraInfo, Image
 
+from drdmp_ros._msgs import ns_to_stamp
+
 __all__ = [
     "ENCODINGS",
     "K_from_camera_info",
     "array_to_image",
     "camera_info_from_K",
-    "dict_to_stamp",
     "image_to_array",
-    "ns_to_stamp",
-    "stamp_to_dict",
-    "stamp_to_ns",
 ]
 
 #: encoding -> (little-endian element dtype, channels)
@@ -47,9 +43,6 @@ ENCODINGS = {
     "32FC1": (np.dtype("<f4"), 1),
     "16UC1": (np.dtype("<u2"), 1),
 }
-
-_NS = 1_000_000_000
-_INT32 = (-(2**31), 2**31 - 1)
 
 
 def _bytes_per_pixel(encoding: str) -> int:
@@ -225,50 +218,3 @@ def K_from_camera_info(msg: CameraInfo) -> np.ndarray:
     if k.size != 9:
         raise ValueError(f"camera_info.k: expected 9 numbers, got {k.size}")
     return _checked_K(k.reshape(3, 3), "camera_info.k")
-
-
-def stamp_to_ns(stamp: Time) -> int:
-    """``builtin_interfaces/Time`` -> integer nanoseconds ``sec * 1e9 + nanosec``."""
-    return int(stamp.sec) * _NS + int(stamp.nanosec)
-
-
-def ns_to_stamp(ns: int) -> Time:
-    """Integer nanoseconds -> ``builtin_interfaces/Time`` (``nanosec`` in [0, 1e9)).
-
-    Raises
-    ------
-    ValueError
-        If ``ns`` is not an integer or its seconds do not fit in an int32.
-    """
-    if isinstance(ns, bool) or not isinstance(ns, int | np.integer):
-        raise ValueError(f"ns: expected integer nanoseconds, got {ns!r}")
-    sec, nanosec = divmod(int(ns), _NS)
-    if not _INT32[0] <= sec <= _INT32[1]:
-        raise ValueError(f"ns: expected seconds within int32, got {sec} s")
-    return Time(sec=sec, nanosec=nanosec)
-
-
-def stamp_to_dict(stamp: Time) -> dict:
-    """``builtin_interfaces/Time`` -> ``{"sec": S, "nanosec": N}``."""
-    return {"sec": int(stamp.sec), "nanosec": int(stamp.nanosec)}
-
-
-def dict_to_stamp(d) -> Time:
-    """``{"sec": S, "nanosec": N}`` (integers, N in [0, 1e9)) -> ``builtin_interfaces/Time``.
-
-    Raises
-    ------
-    ValueError
-        On anything else: not a mapping, missing keys, non-integer or out-of-range values.
-    """
-    if not isinstance(d, dict) or set(d) != {"sec", "nanosec"}:
-        raise ValueError(f"stamp: expected {{'sec': S, 'nanosec': N}}, got {d!r}")
-    sec, nanosec = d["sec"], d["nanosec"]
-    for name, v in (("sec", sec), ("nanosec", nanosec)):
-        if isinstance(v, bool) or not isinstance(v, int):
-            raise ValueError(f"stamp.{name}: expected an integer, got {v!r}")
-    if not _INT32[0] <= sec <= _INT32[1]:
-        raise ValueError(f"stamp.sec: expected an int32, got {sec}")
-    if not 0 <= nanosec < _NS:
-        raise ValueError(f"stamp.nanosec: expected an integer in [0, 1e9), got {nanosec}")
-    return Time(sec=sec, nanosec=nanosec)

@@ -15,35 +15,72 @@ from drdmp_core._rollout_io import dumps
 
 __all__ = [
     "array_to_multiarray",
+    "dict_to_stamp",
     "joint_trajectory",
     "json_message",
-    "ns_to_time",
+    "ns_to_dict",
+    "ns_to_stamp",
     "parse_json_message",
-    "time_to_ns",
+    "stamp_to_dict",
+    "stamp_to_ns",
     "trajectory_arrays",
 ]
 
 
-def time_to_ns(t) -> int:
-    """builtin_interfaces Time or Duration (or a {"sec", "nanosec"} dict) -> int ns."""
-    if isinstance(t, dict):
-        sec, nsec = t.get("sec"), t.get("nanosec")
-        if not (isinstance(sec, int) and isinstance(nsec, int)):
-            raise ValueError(f"stamp: expected {{'sec': int, 'nanosec': int}}, got {t!r}")
-        return sec * 1_000_000_000 + nsec
-    return int(t.sec) * 1_000_000_000 + int(t.nanosec)
+_NS = 1_000_000_000
+_INT32 = (-(2**31), 2**31 - 1)
 
 
-def ns_to_time(ns: int, cls=Time):
-    """int ns -> builtin_interfaces Time (or ``cls=Duration``)."""
-    ns = int(ns)
-    return cls(sec=ns // 1_000_000_000, nanosec=ns % 1_000_000_000)
+def stamp_to_ns(stamp) -> int:
+    """``builtin_interfaces/Time`` or ``Duration`` -> integer nanoseconds."""
+    return int(stamp.sec) * _NS + int(stamp.nanosec)
 
+
+def ns_to_stamp(ns: int, cls=Time):
+    """Integer nanoseconds -> ``builtin_interfaces/Time`` (or ``cls=Duration``), ``nanosec`` in
+    [0, 1e9).
+
+    Raises
+    ------
+    ValueError
+        If ``ns`` is not an integer or its seconds do not fit in an int32.
+    """
+    if isinstance(ns, bool) or not isinstance(ns, int | np.integer):
+        raise ValueError(f"ns: expected integer nanoseconds, got {ns!r}")
+    sec, nanosec = divmod(int(ns), _NS)
+    if not _INT32[0] <= sec <= _INT32[1]:
+        raise ValueError(f"ns: expected seconds within int32, got {sec} s")
+    return cls(sec=sec, nanosec=nanosec)
+
+
+def stamp_to_dict(stamp: Time) -> dict:
+    """``builtin_interfaces/Time`` -> ``{"sec": S, "nanosec": N}``."""
+    return {"sec": int(stamp.sec), "nanosec": int(stamp.nanosec)}
+
+
+def dict_to_stamp(d) -> Time:
+    """``{"sec": S, "nanosec": N}`` (integers, N in [0, 1e9)) -> ``builtin_interfaces/Time``.
+
+    Raises
+    ------
+    ValueError
+        On anything else: not a mapping, missing keys, non-integer or out-of-range values.
+    """
+    if not isinstance(d, dict) or set(d) != {"sec", "nanosec"}:
+        raise ValueError(f"stamp: expected {{'sec': S, 'nanosec': N}}, got {d!r}")
+    sec, nanosec = d["sec"], d["nanosec"]
+    for name, v in (("sec", sec), ("nanosec", nanosec)):
+        if isinstance(v, bool) or not isinstance(v, int):
+            raise ValueError(f"stamp.{name}: expected an integer, got {v!r}")
+    if not _INT32[0] <= sec <= _INT32[1]:
+        raise ValueError(f"stamp.sec: expected an int32, got {sec}")
+    if not 0 <= nanosec < _NS:
+        raise ValueError(f"stamp.nanosec: expected an integer in [0, 1e9), got {nanosec}")
+    return Time(sec=sec, nanosec=nanosec)
 
 def ns_to_dict(ns: int) -> dict:
-    """int ns -> {"sec": S, "nanosec": N} (the JSON form of a stamp)."""
-    ns = int(ns)
-    return {"sec": ns // 1_000_000_000, "nanosec": ns % 1_000_000_000}
+    """Integer nanoseconds -> ``{"sec": S, "nanosec": N}`` (the JSON form of a stamp)."""
+    return stamp_to_dict(ns_to_stamp(ns))
 
 
 def json_message(obj: dict) -> String:
@@ -88,14 +125,14 @@ def joint_trajectory(names, q, total_ns: int, stamp_ns: int, qd=None) -> JointTr
     """
     q = np.asarray(q, dtype=np.float64)
     msg = JointTrajectory()
-    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.joint_names = list(names)
     for k, t in enumerate(point_times_ns(total_ns, q.shape[0])):
         p = JointTrajectoryPoint()
         p.positions = q[k].tolist()
         if qd is not None:
             p.velocities = np.asarray(qd[k], dtype=np.float64).tolist()
-        p.time_from_start = ns_to_time(int(t), Duration)
+        p.time_from_start = ns_to_stamp(int(t), Duration)
         msg.points.append(p)
     return msg
 
@@ -132,7 +169,7 @@ def trajectory_arrays(msg: JointTrajectory, names) -> tuple[np.ndarray, np.ndarr
             raise ValueError(f"points[{k}].positions: expected {len(got)} values, "
                              f"got {len(p.positions)}")
         q[k] = np.asarray(p.positions, dtype=np.float64)[order]
-        t[k] = time_to_ns(p.time_from_start)
+        t[k] = stamp_to_ns(p.time_from_start)
     if not np.all(np.isfinite(q)):
         bad = int(np.argwhere(~np.isfinite(q))[0, 0])
         raise ValueError(f"points[{bad}].positions: NaN or infinite value")
@@ -144,7 +181,7 @@ def trajectory_arrays(msg: JointTrajectory, names) -> tuple[np.ndarray, np.ndarr
 def joint_state(names, q, qd, stamp_ns: int) -> JointState:
     """A JointState message (positions, velocities; no efforts)."""
     msg = JointState()
-    msg.header.stamp = ns_to_time(stamp_ns)
+    msg.header.stamp = ns_to_stamp(stamp_ns)
     msg.name = list(names)
     msg.position = np.asarray(q, dtype=np.float64).tolist()
     msg.velocity = np.asarray(qd, dtype=np.float64).tolist()

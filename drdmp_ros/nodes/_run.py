@@ -14,6 +14,7 @@ import rclpy  # noqa: E402
 from rclpy.exceptions import ParameterException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
+from rclpy.utilities import remove_ros_args  # noqa: E402
 
 
 def spin_node(prog: str, factory, argv: list[str] | None = None, *,
@@ -24,17 +25,21 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
     finished its epochs) and may define ``node.close()``, called before the node is destroyed.
     A ``ValueError`` or rclpy ``ParameterException`` from ``factory`` (bad parameters, e.g. of
     the wrong type) is printed as one line, exit code 2.
-    SIGINT and SIGTERM end the loop cleanly with exit code 0. ``events_executor`` spins with
+    SIGINT and SIGTERM end the loop cleanly with exit code 0; arguments that are neither ROS
+    arguments nor ``--ros-args`` options are refused (exit code 2). ``events_executor`` spins with
     rclpy's EventsExecutor (experimental in Jazzy; about 3x less overhead per callback than the
     SingleThreadedExecutor, which matters for bursts of joint states).
     """
+    argv = list(sys.argv if argv is None else [prog, *argv])
+    if extra := remove_ros_args(argv)[1:]:
+        print(f"{prog}: unexpected {extra}; use --ros-args -p NAME:=VALUE", file=sys.stderr)
+        return 2
     stop = {"signal": None}
 
     def on_signal(signum, frame):
         stop["signal"] = signum
 
-    rclpy.init(args=sys.argv if argv is None else [prog, *argv],
-               signal_handler_options=SignalHandlerOptions.NO)
+    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
     node = None
     code = 0
@@ -56,6 +61,8 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
             if getattr(node, "exit_code", None) is not None:
                 code = int(node.exit_code)
                 break
+        if stop["signal"] is not None:
+            node.get_logger().info(f"stopping on {signal.Signals(stop['signal']).name}")
         return code
     except Exception:
         traceback.print_exc()

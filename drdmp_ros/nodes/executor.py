@@ -35,6 +35,7 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
+from builtin_interfaces.msg import Duration  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
@@ -46,8 +47,8 @@ from drdmp_ros._msgs import (  # noqa: E402
     joint_trajectory,
     json_message,
     ns_to_dict,
-    ns_to_time,
-    time_to_ns,
+    ns_to_stamp,
+    stamp_to_ns,
 )
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
 from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
@@ -158,7 +159,7 @@ class Executor(Node):
             self.rejected += 1
             self.get_logger().warning("rejected joint state: NaN or infinite position")
             return
-        stamp = time_to_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         for n, q in zip(msg.name, msg.position, strict=True):
             self.latest[n] = (stamp, q)
         a = self.active
@@ -272,15 +273,13 @@ class Executor(Node):
 
     def _executed(self, a) -> JointTrajectory:
         msg = JointTrajectory()
-        msg.header.stamp = ns_to_time(a["start"])
+        msg.header.stamp = ns_to_stamp(a["start"])
         msg.joint_names = list(self.names)
         for stamp, q in a["samples"]:
             if q is None:
                 continue
-            pt = JointTrajectoryPoint(positions=q.tolist())
-            pt.time_from_start.sec, pt.time_from_start.nanosec = divmod(stamp - a["start"],
-                                                                        1_000_000_000)
-            msg.points.append(pt)
+            msg.points.append(JointTrajectoryPoint(
+                positions=q.tolist(), time_from_start=ns_to_stamp(stamp - a["start"], Duration)))
         return msg
 
 

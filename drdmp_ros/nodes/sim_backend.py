@@ -46,7 +46,13 @@ from sensor_msgs.msg import CameraInfo, Image, JointState  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from drdmp_ros._msgs import joint_state, ns_to_time, point_times_ns, trajectory_arrays  # noqa: E402
+from drdmp_ros._msgs import (  # noqa: E402
+    joint_state,
+    ns_to_stamp,
+    point_times_ns,
+    stamp_to_ns,
+    trajectory_arrays,
+)
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
 from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
 
@@ -121,7 +127,7 @@ class SimBackend(Node):
         self.sim_ns = max(int(ns), self._now())
         self._idle_from = (time.monotonic(), self.sim_ns)
         if self.publish_clock:
-            self.pub_clock.publish(ClockMsg(clock=ns_to_time(self.sim_ns)))
+            self.pub_clock.publish(ClockMsg(clock=ns_to_stamp(self.sim_ns)))
 
     def tick(self) -> None:
         self._set_time(self._now())
@@ -175,7 +181,7 @@ class SimBackend(Node):
                 self.rejected += 1
                 self.get_logger().warning(f"rejected trajectory for {arm}: {exc}")
                 return
-            stamp = msg.header.stamp.sec * 1_000_000_000 + msg.header.stamp.nanosec
+            stamp = stamp_to_ns(msg.header.stamp)
             self.pending[arm] = (stamp, q, t, time.monotonic(), self._now())
             stamps = {v[0] for v in self.pending.values()}
             if len(self.pending) == len(self.arms) and len(stamps) == 1:
@@ -236,7 +242,7 @@ class SimBackend(Node):
 
         cam = self.task.camera
         frame = cam.params.frame_id
-        when = ns_to_time(stamp)
+        when = ns_to_stamp(stamp)
         if self.depth_encoding == "16UC1":
             depth = np.clip(np.rint(ep.depth * 1000.0), 0, 65535).astype(np.uint16)
         else:

@@ -15,7 +15,6 @@ import bisect
 import json
 import logging
 import math
-import signal
 import sys
 import time
 import traceback
@@ -26,20 +25,17 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
-import rclpy  # noqa: E402
 from rclpy.clock import Clock, ClockType  # noqa: E402
-from rclpy.exceptions import ParameterException  # noqa: E402
-from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
-from rclpy.utilities import remove_ros_args  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
 from std_msgs.msg import String  # noqa: E402
 
 from drdmp_core._vision import depth_from_16uc1, load_vision_params, vision_reward  # noqa: E402
 from drdmp_ros import _images as im  # noqa: E402
+from drdmp_ros._msgs import dict_to_stamp, ns_to_dict, stamp_to_dict, stamp_to_ns  # noqa: E402
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
+from drdmp_ros.nodes._run import spin_node  # noqa: E402
 
 NODE_NAME = "vision_reward"
 REQUEST_TOPIC = "/learner/score_request"
@@ -103,6 +99,10 @@ class VisionRewardNode(Node):
         vlog.propagate = False
         self.get_logger().info(f"vision_reward ready: pairing {color} + {depth}, K from {info}")
 
+    def close(self) -> None:
+        """Called by spin_node before the node is destroyed."""
+        self.get_logger().info(f"{len(self.cache)} results cached, {self.rejected} rejected")
+
     def _guard(self, fn, what: str):
         def call(*args):
             try:
@@ -118,7 +118,7 @@ class VisionRewardNode(Node):
 
     def _on_image(self, kind: str, msg: Image) -> None:
         ok = ("rgb8", "bgr8") if kind == "colour" else ("32FC1", "16UC1")
-        stamp = im.stamp_to_ns(msg.header.stamp)
+        stamp = stamp_to_ns(msg.header.stamp)
         try:
             if msg.encoding not in ok:
                 raise ValueError(f"encoding {msg.encoding!r}, expected one of {ok}")
@@ -169,7 +169,7 @@ class VisionRewardNode(Node):
             if not (isinstance(req, dict) and isinstance(req.get("rollout_id"), str)) or (
                     "after" not in req):
                 raise ValueError("expected an object with a string 'rollout_id' and 'after'")
-            rid, after = req["rollout_id"], im.dict_to_stamp(req["after"])
+            rid, after = req["rollout_id"], dict_to_stamp(req["after"])
         except ValueError as exc:  # json.JSONDecodeError is a ValueError
             self._reject(f"score request {msg.data[:200]!r}: {exc}")
             return
@@ -177,8 +177,8 @@ class VisionRewardNode(Node):
             self.get_logger().info(f"re-publishing the cached result of {rid}")
             self.pub.publish(String(data=self.cache[rid]))
         elif rid not in self.pending:
-            t = im.stamp_to_ns(after) + self.settle_ns
-            self.pending[rid] = (t, time.monotonic() + self.timeout, im.stamp_to_dict(after))
+            t = stamp_to_ns(after) + self.settle_ns
+            self.pending[rid] = (t, time.monotonic() + self.timeout, stamp_to_dict(after))
             self._serve()
 
     def _serve(self) -> None:
@@ -207,7 +207,7 @@ class VisionRewardNode(Node):
         for w in caught:
             self.get_logger().warning(f"{rid}: {w.category.__name__}: {w.message}")
         terms = (r.R_color, r.R_depth, r.a, r.b, r.ratio)
-        stamp = im.stamp_to_dict(im.ns_to_stamp(t))
+        stamp = ns_to_dict(t)
         self.cache[rid] = self._publish(rid, terms, r.valid, r.message, stamp)
         while len(self.cache) > CACHE_SIZE:
             self.cache.popitem(last=False)
@@ -227,34 +227,7 @@ class VisionRewardNode(Node):
 
 def main(args: list[str] | None = None) -> int:
     """Run the node until SIGINT/SIGTERM; 0 on a clean stop, 2 on bad parameters or options."""
-    argv = list(sys.argv if args is None else [NODE_NAME, *args])
-    if extra := remove_ros_args(argv)[1:]:
-        print(f"vision_reward: unexpected {extra}; use --ros-args -p NAME:=VALUE", file=sys.stderr)
-        return 2
-    stop = []
-    rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
-    old = {s: signal.signal(s, lambda signum, frame: stop.append(signum))
-           for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
-        try:
-            node = VisionRewardNode()
-        except (ValueError, ParameterException) as exc:
-            print(f"vision_reward: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while not stop and rclpy.ok():
-            executor.spin_once(timeout_sec=0.1)
-        node.get_logger().info(f"stopping on {signal.Signals(stop[0]).name if stop else 'shutdown'}"
-                               f"; {len(node.cache)} results cached, {node.rejected} rejected")
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        for s, h in old.items():
-            signal.signal(s, h)
-        rclpy.try_shutdown()
+    return spin_node(NODE_NAME, VisionRewardNode, args)
 
 
 if __name__ == "__main__":

@@ -6,6 +6,7 @@ import itertools
 
 import numpy as np
 import pytest
+from demos import coupled_demos
 
 from drdmp_core import DMP, Learner
 from drdmp_core.tasks import PlanarViaPointTask
@@ -27,17 +28,7 @@ VARIANTS = [
 
 
 def _demos(n=8, seed=0, d=D, nt=NT):
-    """Smooth, coupled demonstrations: 2 latent motions mixed into d joints, plus variation."""
-    rng = np.random.default_rng(seed)
-    t = np.linspace(0, 1, nt)
-    s = 10 * t**3 - 15 * t**4 + 6 * t**5
-    base = np.stack([s, np.sin(np.pi * t) * s], axis=1)  # (Nt, 2)
-    mix = rng.normal(size=(2, d))
-    demos = []
-    for _ in range(n):
-        bump = rng.normal(0, 0.2, size=(1, d)) * np.exp(-((t - 0.5) ** 2) / 0.02)[:, None]
-        demos.append(base @ mix + bump)
-    return np.array(demos)
+    return coupled_demos(n, seed, d, nt)
 
 
 def _target_reward(target):

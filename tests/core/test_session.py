@@ -13,6 +13,7 @@ import json
 
 import numpy as np
 import pytest
+from demos import coupled_demos
 
 from drdmp_core import Learner
 from drdmp_core._rollout_io import integrate_request, make_requests, rollout_id
@@ -24,14 +25,7 @@ TARGET = np.array([0.4, -0.3, 0.2])
 
 
 def _demos(n=5, seed=0, d=D, nt=NT):
-    """Smooth coupled demonstrations, shape (n, Nt, d)."""
-    rng = np.random.default_rng(seed)
-    t = np.linspace(0.0, 1.0, nt)
-    s = 10 * t**3 - 15 * t**4 + 6 * t**5
-    base = np.stack([s, np.sin(np.pi * t) * s], axis=1)
-    mix = rng.normal(size=(2, d))
-    bump = np.exp(-((t - 0.5) ** 2) / 0.02)[:, None]
-    return np.array([base @ mix + rng.normal(0, 0.2, size=(1, d)) * bump for _ in range(n)])
+    return coupled_demos(n, seed, d, nt)
 
 
 def _learner(seed=5):

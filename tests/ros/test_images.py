@@ -19,12 +19,9 @@ from drdmp_ros._images import (  # noqa: E402
     K_from_camera_info,
     array_to_image,
     camera_info_from_K,
-    dict_to_stamp,
     image_to_array,
-    ns_to_stamp,
-    stamp_to_dict,
-    stamp_to_ns,
 )
+from drdmp_ros._msgs import dict_to_stamp, ns_to_stamp, stamp_to_dict, stamp_to_ns  # noqa: E402
 
 RNG = np.random.default_rng(7)
 H, W = 5, 7

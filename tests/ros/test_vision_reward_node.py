@@ -34,7 +34,8 @@ from std_msgs.msg import String  # noqa: E402
 from drdmp_core._vision import depth_from_16uc1, load_vision_params, vision_reward  # noqa: E402
 from drdmp_core.sim._camera import PinholeCamera, load_camera_params  # noqa: E402
 from drdmp_core.sim._cloth import Cloth, load_cloth_params  # noqa: E402
-from drdmp_ros._images import array_to_image, camera_info_from_K, ns_to_stamp  # noqa: E402
+from drdmp_ros._images import array_to_image, camera_info_from_K  # noqa: E402
+from drdmp_ros._msgs import ns_to_stamp  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
