@@ -242,7 +242,8 @@ def test_whatever_passes_stays_within_the_limits(seed, n, nt, total_ns, max_time
     T_s = total_ns / 1e9
     v = speed * rng.uniform(0.5, 2.0, size=n) * np.abs(amp).sum(axis=0) * 2 * np.pi / T_s
     a = speed * rng.uniform(0.5, 2.0, size=n) * np.abs(amp).sum(axis=0) * (2 * np.pi / T_s) ** 2
-    margin = rng.uniform(-0.02, 0.5, size=n)
+    # a negative margin puts the trajectory outside its range, but never below a valid range
+    margin = np.maximum(rng.uniform(-0.02, 0.5, size=n), -np.ptp(q, axis=0) / 2)
     limits = JointLimits(names=tuple(f"j{i}" for i in range(n)), lower=q.min(axis=0) - margin,
                          upper=q.max(axis=0) + margin, velocity=v + 1e-12, acceleration=a + 1e-12)
     res = check_envelope(q, total_ns, limits, mode=mode, max_time_scale=max_time_scale)
