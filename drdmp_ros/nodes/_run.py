@@ -78,18 +78,29 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
         rclpy.try_shutdown()
 
 
-def guarded(node, counter: str = "errors"):
+def guarded(node, counter: str = "errors", what: str | None = None):
     """Decorator for callbacks: log an unexpected exception, count it and keep the node running.
 
-    ``node`` must have an integer attribute named ``counter``.
+    ``node`` must have an integer attribute named ``counter``; ``what`` names the callback in the
+    log (default: the function's name). A service callback (called with a request and a response
+    that has ``success`` and ``message``, as std_srvs/Trigger's) that raises answers
+    ``success=False`` with the error as its message: returning nothing would make rclpy's
+    executor raise while sending the response and end the node.
     """
     def wrap(fn):
+        label = what or getattr(fn, "__name__", "callback")
+
         def callback(*args, **kwargs):
             try:
                 return fn(*args, **kwargs)
             except Exception as exc:
                 setattr(node, counter, getattr(node, counter) + 1)
-                node.get_logger().error(f"{fn.__name__}: unexpected {type(exc).__name__}: {exc}")
+                text = f"{label}: unexpected {type(exc).__name__}: {exc}"
+                node.get_logger().error(f"{text}\n{traceback.format_exc().rstrip()}")
+                response = args[1] if len(args) == 2 else None
+                if hasattr(response, "success") and hasattr(response, "message"):
+                    response.success, response.message = False, text
+                    return response
                 return None
         return callback
     return wrap

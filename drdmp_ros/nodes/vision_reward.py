@@ -17,7 +17,6 @@ import logging
 import math
 import sys
 import time
-import traceback
 import warnings
 from collections import OrderedDict
 
@@ -35,7 +34,7 @@ from drdmp_core._vision import depth_from_16uc1, load_vision_params, vision_rewa
 from drdmp_ros import _images as im  # noqa: E402
 from drdmp_ros._msgs import dict_to_stamp, ns_to_dict, stamp_to_dict, stamp_to_ns  # noqa: E402
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
-from drdmp_ros.nodes._run import spin_node  # noqa: E402
+from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
 
 NODE_NAME = "vision_reward"
 REQUEST_TOPIC = "/learner/score_request"
@@ -86,6 +85,7 @@ class VisionRewardNode(Node):
         self.pending: OrderedDict[str, tuple[int, float, dict]] = OrderedDict()
         self.cache: OrderedDict[str, str] = OrderedDict()
         self.pub = self.create_publisher(String, REWARD_TOPIC, 10)
+        self.errors = 0
         g = self._guard
         for kind, topic in (("colour", color), ("depth", depth)):
             cb = g(lambda m, kind=kind: self._on_image(kind, m), kind)
@@ -99,18 +99,13 @@ class VisionRewardNode(Node):
         vlog.propagate = False
         self.get_logger().info(f"vision_reward ready: pairing {color} + {depth}, K from {info}")
 
+    def _guard(self, fn, what: str):
+        return guarded(self, "errors", f"{what} callback")(fn)
+
     def close(self) -> None:
         """Called by spin_node before the node is destroyed."""
-        self.get_logger().info(f"{len(self.cache)} results cached, {self.rejected} rejected")
-
-    def _guard(self, fn, what: str):
-        def call(*args):
-            try:
-                fn(*args)
-            except Exception as exc:  # keep running whatever a message does to us
-                self.get_logger().error(f"unexpected {type(exc).__name__} in the {what} "
-                                        f"callback: {exc}\n{traceback.format_exc()}")
-        return call
+        self.get_logger().info(f"{len(self.cache)} results cached, {self.rejected} rejected, "
+                               f"{self.errors} callback errors")
 
     def _reject(self, reason: str) -> None:
         self.rejected += 1
