@@ -5,6 +5,8 @@ from __future__ import annotations
 import signal
 import sys
 import traceback
+from collections.abc import Iterator
+from contextlib import contextmanager
 
 from drdmp_ros._env import ensure_ros_environment
 
@@ -34,6 +36,49 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
     if extra := remove_ros_args(argv)[1:]:
         print(f"{prog}: unexpected {extra}; use --ros-args -p NAME:=VALUE", file=sys.stderr)
         return 2
+    code = 0
+    with ros_process(argv) as stop:
+        node = None
+        try:
+            try:
+                node = factory()
+            except (ValueError, FileNotFoundError, ParameterException) as exc:
+                print(f"{prog}: {exc}", file=sys.stderr, flush=True)
+                return 2
+            if events_executor:
+                from rclpy.experimental import EventsExecutor
+
+                executor = EventsExecutor()
+            else:
+                executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            while stop["signal"] is None and rclpy.ok():
+                executor.spin_once(timeout_sec=0.05)
+                if getattr(node, "exit_code", None) is not None:
+                    code = int(node.exit_code)
+                    break
+            if stop["signal"] is not None:
+                node.get_logger().info(f"stopping on {signal.Signals(stop['signal']).name}")
+            return code
+        except Exception:
+            traceback.print_exc()
+            return 1
+        finally:
+            if node is not None:
+                close = getattr(node, "close", None)
+                if close is not None:
+                    close()
+                node.destroy_node()
+
+
+@contextmanager
+def ros_process(argv: list[str] | None) -> Iterator[dict]:
+    """``rclpy.init(argv)`` for the ``with`` block, SIGINT and SIGTERM recorded instead of raising.
+
+    Yields a dict whose ``"signal"`` is None until a SIGINT or SIGTERM arrives, then its number;
+    the loop inside the block checks it and finishes its work (e.g. closes a bag). On exit the
+    previous signal handlers are restored and rclpy is shut down. Destroy nodes inside the block.
+    """
     stop = {"signal": None}
 
     def on_signal(signum, frame):
@@ -41,38 +86,9 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
 
     rclpy.init(args=argv, signal_handler_options=SignalHandlerOptions.NO)
     old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    code = 0
     try:
-        try:
-            node = factory()
-        except (ValueError, FileNotFoundError, ParameterException) as exc:
-            print(f"{prog}: {exc}", file=sys.stderr, flush=True)
-            return 2
-        if events_executor:
-            from rclpy.experimental import EventsExecutor
-
-            executor = EventsExecutor()
-        else:
-            executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        while stop["signal"] is None and rclpy.ok():
-            executor.spin_once(timeout_sec=0.05)
-            if getattr(node, "exit_code", None) is not None:
-                code = int(node.exit_code)
-                break
-        if stop["signal"] is not None:
-            node.get_logger().info(f"stopping on {signal.Signals(stop['signal']).name}")
-        return code
-    except Exception:
-        traceback.print_exc()
-        return 1
+        yield stop
     finally:
-        if node is not None:
-            close = getattr(node, "close", None)
-            if close is not None:
-                close()
-            node.destroy_node()
         for s, h in old.items():
             signal.signal(s, h)
         rclpy.try_shutdown()

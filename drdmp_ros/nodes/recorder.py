@@ -42,7 +42,6 @@ import rclpy  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 from drdmp_ros.bag._qos import (  # noqa: E402
     qos_to_dict,
@@ -57,6 +56,7 @@ from drdmp_ros.bag._writer import (  # noqa: E402
     BagWriter,
 )
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
+from drdmp_ros.nodes._run import ros_process  # noqa: E402
 
 NODE_NAME = "drdmp_recorder"
 
@@ -188,57 +188,49 @@ def run(overrides: dict | None = None, ros_argv: list[str] | None = None) -> int
     ros_argv : list of str, optional
         Command line for ``rclpy.init`` (``--ros-args`` ...).
     """
-    stop = {"signal": None}
-
-    def on_signal(signum, frame):
-        stop["signal"] = signum
-
-    rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
+    with ros_process(ros_argv) as stop:
+        node = None
         try:
-            node = Recorder(overrides)
-        except ValueError as exc:
-            print(f"recorder: {exc}", file=sys.stderr)
-            return 2
-        executor = SingleThreadedExecutor()
-        executor.add_node(node)
-        t0 = time.monotonic()
-        while stop["signal"] is None and node.error is None and rclpy.ok():
-            if node.duration > 0 and time.monotonic() - t0 >= node.duration:
-                break
-            executor.spin_once(timeout_sec=0.05)
-        # take what has already arrived, then finish the bag
-        node.stop_discovery()
-        deadline = time.monotonic() + 2.0
-        while node.error is None and rclpy.ok() and time.monotonic() < deadline:
-            before = node.total
-            executor.spin_once(timeout_sec=0.05)
-            if node.total == before:
-                break
-        meta = node.close()
-        why = {signal.SIGINT: "SIGINT", signal.SIGTERM: "SIGTERM"}.get(stop["signal"], "duration")
-        counts = ", ".join(f"{t}: {n}" for t, n in node.counts.items())
-        print(
-            f"recorded {meta['message_count']} messages to {node.output} ({counts}); "
-            f"stopped by {why if node.error is None else 'error'}",
-            flush=True,
-        )
-        for name in node.pending:
-            print(f"never saw a publisher on {name}", flush=True)
-        if node.error is not None:
-            print(f"recorder: {node.error}", file=sys.stderr)
-            return 1
-        return 0
-    finally:
-        if node is not None:
-            if not node.writer.closed:
-                node.writer.close()
-            node.destroy_node()
-        for s, h in old.items():
-            signal.signal(s, h)
-        rclpy.try_shutdown()
+            try:
+                node = Recorder(overrides)
+            except ValueError as exc:
+                print(f"recorder: {exc}", file=sys.stderr)
+                return 2
+            executor = SingleThreadedExecutor()
+            executor.add_node(node)
+            t0 = time.monotonic()
+            while stop["signal"] is None and node.error is None and rclpy.ok():
+                if node.duration > 0 and time.monotonic() - t0 >= node.duration:
+                    break
+                executor.spin_once(timeout_sec=0.05)
+            # take what has already arrived, then finish the bag
+            node.stop_discovery()
+            deadline = time.monotonic() + 2.0
+            while node.error is None and rclpy.ok() and time.monotonic() < deadline:
+                before = node.total
+                executor.spin_once(timeout_sec=0.05)
+                if node.total == before:
+                    break
+            meta = node.close()
+            why = ("duration" if stop["signal"] is None
+                   else signal.Signals(stop["signal"]).name)
+            counts = ", ".join(f"{t}: {n}" for t, n in node.counts.items())
+            print(
+                f"recorded {meta['message_count']} messages to {node.output} ({counts}); "
+                f"stopped by {why if node.error is None else 'error'}",
+                flush=True,
+            )
+            for name in node.pending:
+                print(f"never saw a publisher on {name}", flush=True)
+            if node.error is not None:
+                print(f"recorder: {node.error}", file=sys.stderr)
+                return 1
+            return 0
+        finally:
+            if node is not None:
+                if not node.writer.closed:
+                    node.writer.close()
+                node.destroy_node()
 
 
 def build_parser() -> argparse.ArgumentParser:

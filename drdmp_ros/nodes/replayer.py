@@ -25,7 +25,6 @@ of ``FROM:=TO``), ``topics`` (string array, default all), ``clock`` (bool),
 from __future__ import annotations
 
 import argparse
-import signal
 import sys
 import time
 
@@ -38,12 +37,12 @@ from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.parameter import Parameter  # noqa: E402
 from rclpy.qos import QoSProfile, ReliabilityPolicy  # noqa: E402
-from rclpy.signals import SignalHandlerOptions  # noqa: E402
 
 from drdmp_ros.bag._qos import publisher_qos_for_replay, to_rclpy_qos  # noqa: E402
 from drdmp_ros.bag._reader import BagReader, _message_class  # noqa: E402
 from drdmp_ros.bag._ros_args import split_ros_args  # noqa: E402
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
+from drdmp_ros.nodes._run import ros_process  # noqa: E402
 
 NODE_NAME = "drdmp_replayer"
 
@@ -203,38 +202,26 @@ class Replayer(Node):
 
 def run(overrides: dict | None = None, ros_argv: list[str] | None = None) -> int:
     """Run a replayer; return an exit code (0 when the bag was played)."""
-    stop = {"signal": None}
-
-    def on_signal(signum, frame):
-        stop["signal"] = signum
-
-    rclpy.init(args=ros_argv, signal_handler_options=SignalHandlerOptions.NO)
-    old = {s: signal.signal(s, on_signal) for s in (signal.SIGINT, signal.SIGTERM)}
-    node = None
-    try:
+    with ros_process(ros_argv) as stop:
+        node = None
         try:
-            node = Replayer(overrides)
-        except (ValueError, FileNotFoundError) as exc:
-            print(f"replayer: {exc}", file=sys.stderr)
-            return 2
-        if not node.wait_for_subscribers(stop):
-            print(
-                f"replayer: fewer than {node.wait_for} subscribers after {node.wait_timeout} s; "
-                "playing anyway",
-                file=sys.stderr,
-            )
-        outputs = ", ".join(f"{t} -> {node.remap.get(t, t)}" for t in node.publishers_by_topic)
-        print(f"playing {node.bag} at rate {node.rate}: {outputs}", flush=True)
-        total = node.play(stop)
-        node.wait_acked()
-        print(f"published {total} messages", flush=True)
-        return 0
-    finally:
-        if node is not None:
-            node.destroy_node()
-        for s, h in old.items():
-            signal.signal(s, h)
-        rclpy.try_shutdown()
+            try:
+                node = Replayer(overrides)
+            except (ValueError, FileNotFoundError) as exc:
+                print(f"replayer: {exc}", file=sys.stderr)
+                return 2
+            if not node.wait_for_subscribers(stop):
+                print(f"replayer: fewer than {node.wait_for} subscribers after "
+                      f"{node.wait_timeout} s; playing anyway", file=sys.stderr)
+            outputs = ", ".join(f"{t} -> {node.remap.get(t, t)}" for t in node.publishers_by_topic)
+            print(f"playing {node.bag} at rate {node.rate}: {outputs}", flush=True)
+            total = node.play(stop)
+            node.wait_acked()
+            print(f"published {total} messages", flush=True)
+            return 0
+        finally:
+            if node is not None:
+                node.destroy_node()
 
 
 def build_parser() -> argparse.ArgumentParser:
