@@ -349,6 +349,7 @@ class LearnerNode(Node):
                 "r_t": r_t,
                 "received": self.session.received, "rollouts": len(self.session.requests),
                 "latent_dim": self.session.learner.latent_dim, **info}
+        self.get_logger().info(f"{rid}: return {prog['return']:.4f}")
         if update is not None:
             prog["update_info"] = update
             prog["policy_mean"] = self.session.learner.mu_w
@@ -358,8 +359,6 @@ class LearnerNode(Node):
                 f"± {update['reward_std']:.4f}, r = {update['latent_dim']}")
             if self.stop_after_epoch is not None and self.session.epoch >= self.stop_after_epoch:
                 self.running, self.stop_after_epoch = False, None
-        else:
-            self.get_logger().info(f"{rid}: return {prog['return']:.4f}")
         self.pub_progress.publish(json_message(prog))
         self.tick()  # start the next rollout now rather than at the next timer tick
 

@@ -24,7 +24,8 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
-from rclpy.clock import Clock, ClockType  # noqa: E402
+from rclpy.clock import Clock, ClockType, JumpThreshold  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, HistoryPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
@@ -94,6 +95,12 @@ class VisionRewardNode(Node):
         self.create_subscription(String, REQUEST_TOPIC, g(self._on_request, "request"), 10)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
         self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
+        # ROS time going back (a restarted simulator starts its clock anew): the buffered images
+        # belong to the old timeline and would pass as "after" any new request
+        back = JumpThreshold(min_forward=None, min_backward=Duration(nanoseconds=-1_000_000),
+                             on_clock_change=False)
+        self._jump_handle = self.get_clock().create_jump_callback(
+            back, post_callback=g(self._on_time_jump, "time jump"))
         vlog = logging.getLogger("drdmp_core._vision")  # VisionWarning goes to the ROS log
         vlog.addHandler(logging.NullHandler())  # (see _score): drop its logging duplicate
         vlog.propagate = False
@@ -106,6 +113,15 @@ class VisionRewardNode(Node):
         """Called by spin_node before the node is destroyed."""
         self.get_logger().info(f"{len(self.cache)} results cached, {self.rejected} rejected, "
                                f"{self.errors} callback errors")
+
+    def _on_time_jump(self, jump) -> None:
+        dropped = len(self.pairs) + sum(len(v) for v in self.unpaired.values())
+        self.pairs.clear()
+        for v in self.unpaired.values():
+            v.clear()
+        self.get_logger().warning(
+            f"ROS time jumped back by {-jump.delta.nanoseconds / 1e9:.3f} s (a restarted "
+            f"simulator?): dropped {dropped} buffered images of the old timeline")
 
     def _reject(self, reason: str) -> None:
         self.rejected += 1

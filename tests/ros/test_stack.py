@@ -155,6 +155,59 @@ def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, ref
     assert os.path.isdir(session_dir)
 
 
+def test_restarted_simulator_and_killed_vision_reward_change_nothing(tmp_path, reference):
+    """The simulator restarted between two rollouts (paused learner): its clock starts anew,
+    behind the images still buffered, and none of them may score a new rollout; the
+    vision-reward node killed with a rollout in flight: the learner asks again."""
+    from std_srvs.srv import Trigger
+    from test_stack_inputs import Client
+
+    ref, _ = reference
+    session_dir = tmp_path / "session"
+    learner_opts = {"rollouts": K, "updates": UPDATES, "checkpoint_dir": str(session_dir),
+                    "retry_period": 3.0, "exit_when_done": True, "min_progress_subscribers": 0}
+    nodes = {"sim_backend": NodeProcess("sim_backend", cwd=tmp_path),
+             "vision_reward": NodeProcess("vision_reward", cwd=tmp_path),
+             "executor": NodeProcess("executor", {"execution_timeout": 5.0}, cwd=tmp_path),
+             "learner": NodeProcess("learner", learner_opts, cwd=tmp_path)}
+    client = Client()
+    try:
+        learner, sim, vision = nodes["learner"], nodes["sim_backend"], nodes["vision_reward"]
+        learner.wait_for(r"e0000-k02: return", timeout=300)
+        assert client.call(Trigger, "/learner/pause", Trigger.Request()).success
+        learner.wait_for(r"update 1: return", timeout=300)  # the rollout in flight completed
+        sim.proc.send_signal(signal.SIGKILL)
+        sim.proc.wait(timeout=30)
+        sim.start()
+        sim.wait_for(r"sim_backend ready", count=2, timeout=120)
+        vision.wait_for(r"ROS time jumped back", timeout=60)
+        assert client.call(Trigger, "/learner/start", Trigger.Request()).success
+        learner.wait_for(r"e0001-k00: return", timeout=300)
+        vision.proc.send_signal(signal.SIGKILL)  # with e0001-k01 on its way
+        vision.proc.wait(timeout=30)
+        vision.start()
+        learner.wait_for(r"finished 2 updates", timeout=400)
+        assert learner.proc.wait(timeout=60) == 0
+        recorded = [line.split("]: ")[-1].split(":")[0] for line in learner.lines
+                    if ": return " in line and "update" not in line]
+        assert len(recorded) == len(set(recorded)) == K * UPDATES, recorded
+        final = LearningSession.open(session_dir)
+        assert final.duplicates == 0
+        assert_same_policy(final.learner, ref)
+        for n in ("sim_backend", "vision_reward", "executor"):
+            assert nodes[n].alive(), nodes[n].output[-2000:]
+    except AssertionError:
+        for name, n in nodes.items():
+            print(f"----- {name}\n{n.output[-8000:]}")
+        raise
+    finally:
+        client.close()
+        for n in nodes.values():
+            n.stop()
+    for n in ("executor", "learner"):
+        assert "Traceback" not in nodes[n].output, nodes[n].output[-3000:]
+
+
 def test_main_job_drdmp_demo_writes_bag_checkpoint_and_plots(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.run([str(DRDMP), "demo", "--updates", "1", "--rollouts", "3", "--out",
