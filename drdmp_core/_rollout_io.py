@@ -90,6 +90,10 @@ class RolloutRequest:
         Start and goal.
     f : ndarray, shape (Nt, d)
         Excitation f_t of the sample (the forcing term of Eq. 1).
+    attempt : int
+        Execution attempt, 0 first: the learner asks again with ``attempt + 1`` for a rollout
+        whose images never came (the executor executes it again instead of repeating its
+        cached result). The rollout, its sample and its reward slot stay the same.
     """
 
     rollout_id: str
@@ -100,11 +104,12 @@ class RolloutRequest:
     y0: np.ndarray
     g: np.ndarray
     f: np.ndarray
+    attempt: int = 0
 
     def to_dict(self) -> dict:
         return {"rollout_id": self.rollout_id, "epoch": self.epoch, "index": self.index,
-                "params": self.params, "dmp": self.dmp.to_dict(), "y0": self.y0, "g": self.g,
-                "f": self.f}
+                "attempt": self.attempt, "params": self.params, "dmp": self.dmp.to_dict(),
+                "y0": self.y0, "g": self.g, "f": self.f}
 
 
 def make_requests(learner, batch) -> list[RolloutRequest]:
@@ -156,6 +161,9 @@ def parse_request(obj) -> RolloutRequest:
     rid = _field(obj, "rollout_id", str)
     epoch = _field(obj, "epoch", int)
     index = _field(obj, "index", int)
+    attempt = _field(obj, "attempt", int) if "attempt" in obj else 0  # older recordings: none
+    if attempt < 0:
+        raise ValueError(f"request.attempt: expected an integer >= 0, got {attempt}")
     spec = _field(obj, "dmp", dict)
     if not isinstance(spec, dict):
         raise ValueError("request.dmp: expected an object")
@@ -172,7 +180,7 @@ def parse_request(obj) -> RolloutRequest:
     except (TypeError, ValueError) as exc:
         raise ValueError(str(exc)) from None
     return RolloutRequest(rollout_id=rid, epoch=epoch, index=index, params=params, dmp=dmp,
-                          y0=y0, g=g, f=f)
+                          y0=y0, g=g, f=f, attempt=attempt)
 
 
 def integrate_request(request: RolloutRequest) -> Trajectory:

@@ -19,7 +19,9 @@ For each rollout request of the learner (``request_topic``, JSON, docs/ros_stack
    and the rollout result: status, reason, the per-step acceleration cost, timing.
 
 Requests already answered are answered again from a cache (the learner re-sends a request
-whose result it missed); a request arriving while another executes waits its turn.
+whose result it missed), unless they carry a higher ``attempt`` (the learner lost the rollout's
+images and asks for it to be executed again); a request arriving while another executes waits
+its turn.
 """
 
 from __future__ import annotations
@@ -140,12 +142,12 @@ class Executor(Node):
             self.rejected += 1
             self.get_logger().warning(f"rejected rollout request: {exc}")
             return
-        rid = req.rollout_id
-        if rid in self.cache:
+        rid, key = req.rollout_id, (req.rollout_id, req.attempt)
+        if key in self.cache:
             self.get_logger().info(f"{rid}: already executed, sending its result again")
-            self.pub_result.publish(json_message(self.cache[rid]))
-        elif (self.active is None or self.active["id"] != rid) and \
-                all(q.rollout_id != rid for q in self.queue):
+            self.pub_result.publish(json_message(self.cache[key]))
+        elif (self.active is None or self.active["key"] != key) and \
+                all((q.rollout_id, q.attempt) != key for q in self.queue):
             self.queue.append(req)
             self.tick()
 
@@ -215,7 +217,9 @@ class Executor(Node):
 
         plan = plan_rollout(self.task, req, self.limits, mode=self.mode,
                             max_time_scale=self.max_time_scale)
-        self.active = {"id": req.rollout_id, "plan": plan, "created": time.monotonic(),
+        self.active = {"id": req.rollout_id, "attempt": req.attempt,
+                       "key": (req.rollout_id, req.attempt), "plan": plan,
+                       "created": time.monotonic(),
                        "start": None,
                        "end": None, "samples": []}
         if plan.status == "rejected":
@@ -247,7 +251,8 @@ class Executor(Node):
     def _finish(self, a, status: str, reason: str) -> None:
         self.active = None  # first: whatever happens below, this rollout is over
         plan = a["plan"]
-        result = {"rollout_id": a["id"], "status": status, "reason": reason,
+        result = {"rollout_id": a["id"], "attempt": a["attempt"], "status": status,
+                  "reason": reason,
                   "acc_t": plan.acc_t if status == "done" else None,
                   "time_scale": plan.time_scale, "dt": plan.dt, "total_ns": plan.total_ns,
                   "ik_residual": plan.ik_residual,
@@ -261,7 +266,7 @@ class Executor(Node):
             err = np.abs(a["samples"][-1][1] - plan.q[-1]).max() if a["samples"] else float("nan")
             result["final_error"] = float(err)
         if status != "failed":  # failures are not cached: a re-sent request is tried again
-            self.cache[a["id"]] = result
+            self.cache[a["key"]] = result
             while len(self.cache) > 200:
                 self.cache.popitem(last=False)
         text = f"{a['id']}: {status}" + (f" ({reason})" if reason else "")

@@ -6,7 +6,9 @@ request, wait for the executor's result, ask the vision node for the reward term
 rollout, combine them into the per-step rewards of Eq. 29 and record them in the
 :class:`drdmp_core.LearningSession`, which writes the checkpoint after every rollout and updates
 the policy after every K rollouts. Lost messages are re-sent every ``retry_period`` seconds;
-results for rollouts nobody asked for are logged, counted and ignored.
+results for rollouts nobody asked for are logged, counted and ignored. A rollout whose images
+never came (the vision node answers ``status: "timeout"``) is executed again (``attempt + 1``):
+it keeps its sample and id, and nothing is recorded for the lost execution.
 
 Services (std_srvs/Trigger): ``~/start``, ``~/pause`` (the rollout in flight completes),
 ``~/run_epoch`` (complete the current update, then pause), ``~/save`` (checkpoint now; it is
@@ -96,6 +98,7 @@ class LearnerNode(Node):
             raise ValueError(f"parameters: {exc}") from None
         self._MethodConfig = MethodConfig
         self.unexpected = 0
+        self.reexecuted = 0  # rollouts executed again after their images were lost
         self.errors = 0
         self.exit_code = None
         self.running = False
@@ -252,6 +255,7 @@ class LearnerNode(Node):
                     return
                 f["scene"] = self.scene_client.call_async(Trigger.Request())
                 f["scene"].add_done_callback(lambda _: self.tick())
+                f["asked"] = now
             elif f["scene"].done():
                 res = f["scene"].result()
                 f["scene"] = None
@@ -259,6 +263,11 @@ class LearnerNode(Node):
                     self.stage, f["sent"] = "request", 0.0
                 else:
                     f["asked"] = now
+            elif now - f["asked"] > self.retry:  # an answer lost (e.g. a restarted server)
+                self.scene_client.remove_pending_request(f["scene"])
+                f["scene"] = None
+                self.get_logger().warning(f"no answer from {self.scene_service} within "
+                                          f"{self.retry:g} s; asking again")
         if self.stage == "request" and now - f["sent"] > self.retry:
             if f["sent"]:
                 self.get_logger().warning(f"{f['req'].rollout_id}: no result yet, re-sending")
@@ -299,6 +308,11 @@ class LearnerNode(Node):
         if not self._check_id(obj, "a rollout result", "request"):
             return
         f = self.flight
+        if obj.get("attempt", 0) != f["req"].attempt:
+            self.unexpected += 1
+            self.get_logger().info(f"ignored the result of attempt {obj.get('attempt')} of "
+                                   f"{obj['rollout_id']}: awaiting attempt {f['req'].attempt}")
+            return
         status = obj["status"]
         if status == "done":
             acc = obj.get("acc_t")
@@ -324,6 +338,11 @@ class LearnerNode(Node):
         from drdmp_core.tasks._cloth_stages import rollout_rewards
 
         try:
+            obj = parse_json_message(msg, ("rollout_id",))
+            if obj.get("status") == "timeout":
+                if self._check_id(obj, "a vision timeout", "score"):
+                    self._execute_again(obj.get("message", ""))
+                return
             obj = parse_json_message(msg, ("rollout_id", "R_color", "R_depth"))
             rc, rd = float(obj["R_color"]), float(obj["R_depth"])
             if not (np.isfinite(rc) and np.isfinite(rd)):
@@ -340,6 +359,18 @@ class LearnerNode(Node):
                 "R_acc": float(np.sum(res["acc_t"])), "time_scale": res.get("time_scale"),
                 "valid": obj.get("valid"), "message": obj.get("message", "")}
         self._record(r_t, info)
+
+    def _execute_again(self, why: str) -> None:
+        """The rollout in flight lost its images: execute it again (the executor will not answer
+        a higher attempt from its cache); nothing is recorded for the lost execution."""
+        f = self.flight
+        f["req"] = dataclasses.replace(f["req"], attempt=f["req"].attempt + 1)
+        f["result"], f["sent"] = None, 0.0
+        self.reexecuted += 1
+        self.stage = "scene" if self.wait_scene else "request"
+        self.get_logger().warning(f"{f['req'].rollout_id}: no images ({why}); executing it "
+                                  f"again (attempt {f['req'].attempt})")
+        self.tick()
 
     def _record(self, r_t, info: dict) -> None:
         rid = self.flight["req"].rollout_id

@@ -5,8 +5,11 @@ and depth (32FC1 m, 16UC1 mm) images are paired by stamp (within ``sync_slop`` s
 ``buffer_size`` pairs kept). A request on /learner/score_request takes the first pair stamped at
 or after ``after + settle_delay``, waiting for it and a CameraInfo up to ``request_timeout`` s,
 and is answered on /vision_reward/reward (docs/ros_stack.md) with drdmp_core's vision_reward.
-Results are cached by rollout id (a repeat is re-published; timeouts are not cached). Bad input
-is logged, counted in ``rejected`` and dropped; the node keeps running.
+Results are cached by rollout id (a repeat is re-published). A request without images (none
+within ``request_timeout``, or ROS time jumped back: a restarted simulator, whose clock starts
+behind the request) is answered with ``status: "timeout"`` and no reward terms, and not cached:
+the learner executes that rollout again. Bad input is logged, counted in ``rejected`` and
+dropped; the node keeps running.
 """
 
 from __future__ import annotations
@@ -122,6 +125,9 @@ class VisionRewardNode(Node):
         self.get_logger().warning(
             f"ROS time jumped back by {-jump.delta.nanoseconds / 1e9:.3f} s (a restarted "
             f"simulator?): dropped {dropped} buffered images of the old timeline")
+        for rid in list(self.pending):  # their images were to come in the old timeline
+            del self.pending[rid]
+            self._time_out(rid, "ROS time jumped back: the images of this rollout will not come")
 
     def _reject(self, reason: str) -> None:
         self.rejected += 1
@@ -202,11 +208,14 @@ class VisionRewardNode(Node):
             elif time.monotonic() > deadline:
                 del self.pending[rid]
                 why = "no CameraInfo" if self.K is None else "no image pair"
-                self.get_logger().warning(f"{rid}: {why} within {self.timeout} s")
-                p, nan = self.params.penalty_max, math.nan
-                self._publish(rid, (p, p, nan, nan, nan), False, f"{why} after {after['sec']}."
-                              f"{after['nanosec']:09d} s + settle_delay {self.settle_ns / 1e9} s "
-                              f"within request_timeout {self.timeout} s", None)
+                self._time_out(rid, f"{why} after {after['sec']}.{after['nanosec']:09d} s + "
+                               f"settle_delay {self.settle_ns / 1e9} s within request_timeout "
+                               f"{self.timeout} s")
+
+    def _time_out(self, rid: str, why: str) -> None:
+        self.get_logger().warning(f"{rid}: {why}")
+        nan = math.nan
+        self._publish(rid, (nan,) * 5, False, why, None, status="timeout")
 
     def _score(self, rid: str, pair) -> None:
         t, rgb, dep = pair
@@ -226,12 +235,13 @@ class VisionRewardNode(Node):
                                f"a={r.a:.4g} b={r.b:.4g} valid={r.valid} (image {t} ns, "
                                f"{ms:.1f} ms)")
 
-    def _publish(self, rid, terms: tuple, valid: bool, message: str, stamp) -> str:
+    def _publish(self, rid, terms: tuple, valid: bool, message: str, stamp,
+                 status: str = "scored") -> str:
         """Publish (R_color, R_depth, a, b, ratio) ``terms``, NaN as null; return the JSON."""
         nums = [float(x) if math.isfinite(x) else None for x in terms]
         out = dict(zip(("R_color", "R_depth", "a", "b", "ratio"), nums, strict=True))
-        data = json.dumps({"rollout_id": rid, **out, "valid": bool(valid), "message": message,
-                           "image_stamp": stamp})
+        data = json.dumps({"rollout_id": rid, "status": status, **out, "valid": bool(valid),
+                           "message": message, "image_stamp": stamp})
         self.pub.publish(String(data=data))
         return data
 

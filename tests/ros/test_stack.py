@@ -155,10 +155,12 @@ def test_killed_executor_and_learner_lose_and_double_count_nothing(tmp_path, ref
     assert os.path.isdir(session_dir)
 
 
-def test_restarted_simulator_and_killed_vision_reward_change_nothing(tmp_path, reference):
+def test_restarted_simulator_and_vision_reward_change_nothing(tmp_path, reference):
     """The simulator restarted between two rollouts (paused learner): its clock starts anew,
     behind the images still buffered, and none of them may score a new rollout; the
-    vision-reward node killed with a rollout in flight: the learner asks again."""
+    vision-reward node killed with a rollout in flight: the learner asks again; the simulator
+    killed right after a motion, before (most likely) its images: the learner executes that
+    rollout again. The policy is the in-process one throughout."""
     from std_srvs.srv import Trigger
     from test_stack_inputs import Client
 
@@ -167,25 +169,31 @@ def test_restarted_simulator_and_killed_vision_reward_change_nothing(tmp_path, r
     learner_opts = {"rollouts": K, "updates": UPDATES, "checkpoint_dir": str(session_dir),
                     "retry_period": 3.0, "exit_when_done": True, "min_progress_subscribers": 0}
     nodes = {"sim_backend": NodeProcess("sim_backend", cwd=tmp_path),
-             "vision_reward": NodeProcess("vision_reward", cwd=tmp_path),
+             "vision_reward": NodeProcess("vision_reward", {"request_timeout": 20.0},
+                                          cwd=tmp_path),
              "executor": NodeProcess("executor", {"execution_timeout": 5.0}, cwd=tmp_path),
              "learner": NodeProcess("learner", learner_opts, cwd=tmp_path)}
     client = Client()
+
+    def restart(node, ready: str, count: int):
+        node.proc.send_signal(signal.SIGKILL)
+        node.proc.wait(timeout=30)
+        node.start()
+        node.wait_for(ready, count=count, timeout=120)
+
     try:
         learner, sim, vision = nodes["learner"], nodes["sim_backend"], nodes["vision_reward"]
+        executor = nodes["executor"]
         learner.wait_for(r"e0000-k02: return", timeout=300)
         assert client.call(Trigger, "/learner/pause", Trigger.Request()).success
         learner.wait_for(r"update 1: return", timeout=300)  # the rollout in flight completed
-        sim.proc.send_signal(signal.SIGKILL)
-        sim.proc.wait(timeout=30)
-        sim.start()
-        sim.wait_for(r"sim_backend ready", count=2, timeout=120)
+        restart(sim, r"sim_backend ready", 2)
         vision.wait_for(r"ROS time jumped back", timeout=60)
         assert client.call(Trigger, "/learner/start", Trigger.Request()).success
         learner.wait_for(r"e0001-k00: return", timeout=300)
-        vision.proc.send_signal(signal.SIGKILL)  # with e0001-k01 on its way
-        vision.proc.wait(timeout=30)
-        vision.start()
+        restart(vision, r"vision_reward ready", 2)  # with e0001-k01 on its way
+        executor.wait_for(r"e0001-k02: done", timeout=300)
+        restart(sim, r"sim_backend ready", 3)  # the garment of e0001-k02 is still falling
         learner.wait_for(r"finished 2 updates", timeout=400)
         assert learner.proc.wait(timeout=60) == 0
         recorded = [line.split("]: ")[-1].split(":")[0] for line in learner.lines
@@ -196,6 +204,10 @@ def test_restarted_simulator_and_killed_vision_reward_change_nothing(tmp_path, r
         assert_same_policy(final.learner, ref)
         for n in ("sim_backend", "vision_reward", "executor"):
             assert nodes[n].alive(), nodes[n].output[-2000:]
+        again = learner.count(r"e0001-k02: no images .* executing it again \(attempt 1\)")
+        print(f"e0001-k02 executed again after its images were lost: {bool(again)}")
+        print("\n".join(line for n in nodes.values() for line in n.lines
+                        if "jumped back" in line or "no images" in line or "timeout" in line))
     except AssertionError:
         for name, n in nodes.items():
             print(f"----- {name}\n{n.output[-8000:]}")

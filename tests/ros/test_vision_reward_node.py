@@ -287,10 +287,14 @@ def test_malformed_input_is_rejected_and_the_node_keeps_running(camera, client):
         assert empty["a"] is None and empty["ratio"] is None
         client.spin_until(lambda: "empty: VisionWarning: no garment" in node.output,
                           "the VisionWarning in the ROS log", node=node)
-        # a request no pair ever arrives for is answered invalid after request_timeout
+        assert empty["status"] == "scored"  # a real outcome: the learner records it
+        # a request no pair ever arrives for is answered "timeout" (no reward terms, the learner
+        # executes the rollout again) after request_timeout
         client.request("never", T0 + 100 * 10**9)
         late = client.reward("never", node)
-        assert late["valid"] is False and late["message"].startswith("no image pair after")
+        assert late["status"] == "timeout" and late["valid"] is False
+        assert late["message"].startswith("no image pair after")
+        assert late["R_color"] is None and late["R_depth"] is None
         assert late["a"] is None and late["image_stamp"] is None
         assert node.proc.poll() is None, node.output
     finally:
