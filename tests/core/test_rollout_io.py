@@ -87,6 +87,22 @@ def test_parse_request_accepts_the_dict_itself(request_dict):
     assert np.array_equal(back.f, request_dict["f"])
 
 
+def test_attempt_round_trips_defaults_to_zero_and_is_validated(request_dict):
+    import dataclasses
+
+    first = parse_request(request_dict)
+    assert first.attempt == 0 and request_dict["attempt"] == 0
+    again = dataclasses.replace(first, attempt=2)
+    back = parse_request(dumps(again.to_dict()))
+    assert back.attempt == 2 and back.rollout_id == first.rollout_id
+    assert np.array_equal(back.f, first.f)
+    older = {k: v for k, v in request_dict.items() if k != "attempt"}  # recorded before attempts
+    assert parse_request(older).attempt == 0
+    for bad in (-1, 1.5, "1", True, None):
+        with pytest.raises(ValueError, match=r"request\.attempt"):
+            parse_request({**request_dict, "attempt": bad})
+
+
 # ------------------------------------------------------------------------ integration
 @pytest.mark.parametrize(("method", "ns", "r", "noise_std"), [
     ("dmp", 1, None, 0.0),
