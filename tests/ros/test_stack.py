@@ -206,8 +206,9 @@ def test_restarted_simulator_and_vision_reward_change_nothing(tmp_path, referenc
             assert nodes[n].alive(), nodes[n].output[-2000:]
         again = learner.count(r"e0001-k02: no images .* executing it again \(attempt 1\)")
         print(f"e0001-k02 executed again after its images were lost: {bool(again)}")
+        notable = ("jumped back", "no images", "timeout", "asking again")
         print("\n".join(line for n in nodes.values() for line in n.lines
-                        if "jumped back" in line or "no images" in line or "timeout" in line))
+                        if any(s in line for s in notable)))
     except AssertionError:
         for name, n in nodes.items():
             print(f"----- {name}\n{n.output[-8000:]}")
