@@ -49,6 +49,7 @@ def test_failing_callbacks_are_logged_counted_and_survived(sig):
     client.node.create_subscription(Int32, "/faulty/errors", lambda m: errors.append(m.data),
                                     LATCHED)
     try:
+        client.wait_until_answering("faulty")  # the first call must count: not one to be lost
         first = client.call(Trigger, "/faulty/fail", Trigger.Request())
         assert not first.success
         assert "on_fail: unexpected RuntimeError: call 1 fails" in first.message

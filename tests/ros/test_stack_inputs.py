@@ -64,12 +64,30 @@ class Client:
             assert time.monotonic() < deadline, f"timed out waiting for {what}"
             self.executor.spin_once(timeout_sec=0.05)
 
-    def call(self, srv_type, name: str, request):
+    def call(self, srv_type, name: str, request, resend_after: float | None = None):
+        """Call a service and wait for the answer; ``resend_after`` s without one: call again
+        (for idempotent services only: the first request may have been served)."""
         cli = self.node.create_client(srv_type, name)
         self.spin_until(cli.service_is_ready, f"service {name}")
-        fut = cli.call_async(request)
-        self.spin_until(fut.done, f"answer of {name}")
-        return fut.result()
+        deadline = time.monotonic() + DEADLINE
+        while True:
+            fut = cli.call_async(request)
+            try:
+                self.spin_until(fut.done, f"answer of {name}", timeout=resend_after or DEADLINE)
+                return fut.result()
+            except AssertionError:
+                cli.remove_pending_request(fut)
+                if resend_after is None or time.monotonic() > deadline:
+                    raise
+
+    def wait_until_answering(self, node: str) -> None:
+        """Until ``node`` answers a (harmless) get_parameters call. A server sends an answer
+        only to a client it has discovered (rmw_fastrtps waits 100 ms for it, then drops the answer): once one
+        call came back, discovery is through and the node's other services answer too."""
+        from rcl_interfaces.srv import GetParameters
+
+        self.call(GetParameters, f"/{node}/get_parameters",
+                  GetParameters.Request(names=["use_sim_time"]), resend_after=2.0)
 
     def close(self):
         self.node.destroy_node()
