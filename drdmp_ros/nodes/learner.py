@@ -276,9 +276,13 @@ class LearnerNode(Node):
         elif self.stage == "score" and now - f["sent"] > self.retry:
             self._ask_score(f)
 
+    @staticmethod
+    def _score_after(f) -> dict:
+        return f["result"].get("end_stamp") or {"sec": 0, "nanosec": 0}
+
     def _ask_score(self, f) -> None:
-        end = f["result"].get("end_stamp") or {"sec": 0, "nanosec": 0}
-        self.pub_score.publish(json_message({"rollout_id": f["req"].rollout_id, "after": end}))
+        self.pub_score.publish(json_message({"rollout_id": f["req"].rollout_id,
+                                             "after": self._score_after(f)}))
         f["sent"] = time.monotonic()
 
     def _check_id(self, obj: dict, what: str, stage: str) -> bool:
@@ -341,7 +345,11 @@ class LearnerNode(Node):
             obj = parse_json_message(msg, ("rollout_id",))
             if obj.get("status") == "timeout":
                 if self._check_id(obj, "a vision timeout", "score"):
-                    self._execute_again(obj.get("message", ""))
+                    if obj.get("after") == self._score_after(self.flight):
+                        self._execute_again(obj.get("message", ""))
+                    else:  # the answer to a request of an earlier execution
+                        self.get_logger().info(f"ignored a stale vision timeout for "
+                                               f"{obj['rollout_id']}")
                 return
             obj = parse_json_message(msg, ("rollout_id", "R_color", "R_depth"))
             rc, rd = float(obj["R_color"]), float(obj["R_depth"])

@@ -125,9 +125,10 @@ class VisionRewardNode(Node):
         self.get_logger().warning(
             f"ROS time jumped back by {-jump.delta.nanoseconds / 1e9:.3f} s (a restarted "
             f"simulator?): dropped {dropped} buffered images of the old timeline")
-        for rid in list(self.pending):  # their images were to come in the old timeline
+        for rid, (_, _, after) in list(self.pending.items()):  # images of the old timeline
             del self.pending[rid]
-            self._time_out(rid, "ROS time jumped back: the images of this rollout will not come")
+            self._time_out(rid, "ROS time jumped back: the images of this rollout will not come",
+                           after)
 
     def _reject(self, reason: str) -> None:
         self.rejected += 1
@@ -193,7 +194,8 @@ class VisionRewardNode(Node):
         if rid in self.cache:
             self.get_logger().info(f"re-publishing the cached result of {rid}")
             self.pub.publish(String(data=self.cache[rid]))
-        elif rid not in self.pending:
+        elif rid not in self.pending or self.pending[rid][2] != stamp_to_dict(after):
+            # new, or the same rollout executed again (another 'after'): the latest request wins
             t = stamp_to_ns(after) + self.settle_ns
             self.pending[rid] = (t, time.monotonic() + self.timeout, stamp_to_dict(after))
             self._serve()
@@ -210,12 +212,13 @@ class VisionRewardNode(Node):
                 why = "no CameraInfo" if self.K is None else "no image pair"
                 self._time_out(rid, f"{why} after {after['sec']}.{after['nanosec']:09d} s + "
                                f"settle_delay {self.settle_ns / 1e9} s within request_timeout "
-                               f"{self.timeout} s")
+                               f"{self.timeout} s", after)
 
-    def _time_out(self, rid: str, why: str) -> None:
+    def _time_out(self, rid: str, why: str, after: dict) -> None:
+        """Answer the request (``after``: its stamp, echoed) with ``status: "timeout"``."""
         self.get_logger().warning(f"{rid}: {why}")
         nan = math.nan
-        self._publish(rid, (nan,) * 5, False, why, None, status="timeout")
+        self._publish(rid, (nan,) * 5, False, why, None, status="timeout", after=after)
 
     def _score(self, rid: str, pair) -> None:
         t, rgb, dep = pair
@@ -236,12 +239,15 @@ class VisionRewardNode(Node):
                                f"{ms:.1f} ms)")
 
     def _publish(self, rid, terms: tuple, valid: bool, message: str, stamp,
-                 status: str = "scored") -> str:
+                 status: str = "scored", after: dict | None = None) -> str:
         """Publish (R_color, R_depth, a, b, ratio) ``terms``, NaN as null; return the JSON."""
         nums = [float(x) if math.isfinite(x) else None for x in terms]
         out = dict(zip(("R_color", "R_depth", "a", "b", "ratio"), nums, strict=True))
-        data = json.dumps({"rollout_id": rid, "status": status, **out, "valid": bool(valid),
-                           "message": message, "image_stamp": stamp})
+        doc = {"rollout_id": rid, "status": status, **out, "valid": bool(valid),
+               "message": message, "image_stamp": stamp}
+        if after is not None:
+            doc["after"] = after
+        data = json.dumps(doc)
         self.pub.publish(String(data=data))
         return data
 

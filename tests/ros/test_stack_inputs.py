@@ -81,9 +81,9 @@ class Client:
                     raise
 
     def wait_until_answering(self, node: str) -> None:
-        """Until ``node`` answers a (harmless) get_parameters call. A server sends an answer
-        only to a client it has discovered (rmw_fastrtps waits 100 ms for it, then drops the answer): once one
-        call came back, discovery is through and the node's other services answer too."""
+        """Until ``node`` answers a (harmless) get_parameters call. A server answers only a
+        client it has discovered (rmw_fastrtps waits 100 ms for it, then drops the answer):
+        once one call came back, discovery is through and the node's other services answer."""
         from rcl_interfaces.srv import GetParameters
 
         self.call(GetParameters, f"/{node}/get_parameters",

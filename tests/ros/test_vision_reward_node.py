@@ -289,13 +289,24 @@ def test_malformed_input_is_rejected_and_the_node_keeps_running(camera, client):
                           "the VisionWarning in the ROS log", node=node)
         assert empty["status"] == "scored"  # a real outcome: the learner records it
         # a request no pair ever arrives for is answered "timeout" (no reward terms, the learner
-        # executes the rollout again) after request_timeout
+        # executes the rollout again) after request_timeout, naming the request's 'after'
         client.request("never", T0 + 100 * 10**9)
         late = client.reward("never", node)
         assert late["status"] == "timeout" and late["valid"] is False
         assert late["message"].startswith("no image pair after")
         assert late["R_color"] is None and late["R_depth"] is None
         assert late["a"] is None and late["image_stamp"] is None
+        t_far = ns_to_stamp(T0 + 100 * 10**9)
+        assert late["after"] == {"sec": t_far.sec, "nanosec": t_far.nanosec}
+        # the same rollout asked again with another 'after' (executed again) replaces the
+        # pending request at once: it is scored on the pair after its own 'after'
+        client.request("again", T0 + 200 * 10**9)
+        t_again = T0 + 5 * 10**9
+        client.publish_pair(rgb, depth, t_again)
+        client.request("again", t_again - 1)
+        again = client.reward("again", node)
+        assert again["status"] == "scored" and again["valid"] is True
+        assert_terms(again, good, t_again)
         assert node.proc.poll() is None, node.output
     finally:
         code = node.stop(signal.SIGINT)
