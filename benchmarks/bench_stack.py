@@ -91,6 +91,10 @@ def stack(k: int, tmp: Path, js_rate: float | None = None) -> tuple[list[float],
         fut = cli.call_async(Trigger.Request())
         while len([g for g in got if "rollout_id" in g[1]]) < k:
             rclpy.spin_once(node, timeout_sec=0.1)
+            if time.perf_counter() - t0 > 60.0 * k:
+                raise SystemExit(f"bench_stack: {len(got)} of {k} progress messages after "
+                                 f"{60 * k} s; node logs:\n" +
+                                 "\n".join(n.output[-3000:] for n in nodes))
         assert fut.done()
     finally:
         node.destroy_node()

@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import signal
 import sys
+import time
 import traceback
 from collections.abc import Iterator
 from contextlib import contextmanager
@@ -13,6 +14,7 @@ from drdmp_ros._env import ensure_ros_environment
 ensure_ros_environment()
 
 import rclpy  # noqa: E402
+from rclpy.duration import Duration  # noqa: E402
 from rclpy.exceptions import ParameterException  # noqa: E402
 from rclpy.executors import SingleThreadedExecutor  # noqa: E402
 from rclpy.signals import SignalHandlerOptions  # noqa: E402
@@ -68,7 +70,29 @@ def spin_node(prog: str, factory, argv: list[str] | None = None, *,
                 close = getattr(node, "close", None)
                 if close is not None:
                     close()
+                if not flush_publishers(node):
+                    node.get_logger().warning("not every subscriber acknowledged the last "
+                                              f"messages within {FLUSH_TIMEOUT:g} s")
                 node.destroy_node()
+
+
+FLUSH_TIMEOUT = 2.0
+
+
+def flush_publishers(node, timeout: float = FLUSH_TIMEOUT) -> bool:
+    """Wait until the node's reliable subscribers have acknowledged everything it published.
+
+    A node that exits right after publishing (the learner after its last update) would
+    otherwise destroy its writers before a lost sample is repaired, and the recorder or a
+    waiting client would never get it. Waits ``timeout`` s in all; True if everything was
+    acknowledged.
+    """
+    deadline = time.monotonic() + timeout
+    for pub in list(node.publishers):
+        left = deadline - time.monotonic()
+        if left <= 0 or not pub.wait_for_all_acked(Duration(nanoseconds=int(left * 1e9))):
+            return False
+    return True
 
 
 @contextmanager
