@@ -96,6 +96,11 @@ def parse_json_message(msg: String, required: tuple[str, ...] = ()) -> dict:
         raise ValueError(f"not valid JSON ({exc})") from None
     if not isinstance(obj, dict):
         raise ValueError(f"expected a JSON object, got {type(obj).__name__}")
+    return require_fields(obj, required)
+
+
+def require_fields(obj: dict, required: tuple[str, ...]) -> dict:
+    """``obj`` itself if it has every key of ``required``; ValueError naming the missing ones."""
     missing = [k for k in required if k not in obj]
     if missing:
         raise ValueError(f"missing field(s) {', '.join(missing)}")

@@ -124,8 +124,8 @@ def guarded(node, counter: str = "errors", what: str | None = None):
     ``node`` must have an integer attribute named ``counter``; ``what`` names the callback in the
     log (default: the function's name). A service callback (called with a request and a response
     that has ``success`` and ``message``, as std_srvs/Trigger's) that raises answers
-    ``success=False`` with the error as its message: returning nothing would make rclpy's
-    executor raise while sending the response and end the node.
+    ``success=False`` with the error as its message: rclpy cannot send a missing response, and
+    the caller would wait forever (tests/ros/test_node_runtime.py saw exactly that).
     """
     def wrap(fn):
         label = what or getattr(fn, "__name__", "callback")

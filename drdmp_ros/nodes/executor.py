@@ -146,7 +146,7 @@ class Executor(Node):
         if key in self.cache:
             self.get_logger().info(f"{rid}: already executed, sending its result again")
             self.pub_result.publish(json_message(self.cache[key]))
-        elif (self.active is None or self.active["key"] != key) and \
+        elif (self.active is None or (self.active["id"], self.active["attempt"]) != key) and \
                 all((q.rollout_id, q.attempt) != key for q in self.queue):
             self.queue.append(req)
             self.tick()
@@ -217,8 +217,7 @@ class Executor(Node):
 
         plan = plan_rollout(self.task, req, self.limits, mode=self.mode,
                             max_time_scale=self.max_time_scale)
-        self.active = {"id": req.rollout_id, "attempt": req.attempt,
-                       "key": (req.rollout_id, req.attempt), "plan": plan,
+        self.active = {"id": req.rollout_id, "attempt": req.attempt, "plan": plan,
                        "created": time.monotonic(),
                        "start": None,
                        "end": None, "samples": []}
@@ -266,7 +265,7 @@ class Executor(Node):
             err = np.abs(a["samples"][-1][1] - plan.q[-1]).max() if a["samples"] else float("nan")
             result["final_error"] = float(err)
         if status != "failed":  # failures are not cached: a re-sent request is tried again
-            self.cache[a["key"]] = result
+            self.cache[a["id"], a["attempt"]] = result
             while len(self.cache) > 200:
                 self.cache.popitem(last=False)
         text = f"{a['id']}: {status}" + (f" ({reason})" if reason else "")

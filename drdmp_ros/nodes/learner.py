@@ -43,7 +43,12 @@ from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from drdmp_ros._msgs import array_to_multiarray, json_message, parse_json_message  # noqa: E402
+from drdmp_ros._msgs import (  # noqa: E402
+    array_to_multiarray,
+    json_message,
+    parse_json_message,
+    require_fields,
+)
 from drdmp_ros.nodes._params import param_reader  # noqa: E402
 from drdmp_ros.nodes._run import guarded, spin_node  # noqa: E402
 
@@ -98,7 +103,6 @@ class LearnerNode(Node):
             raise ValueError(f"parameters: {exc}") from None
         self._MethodConfig = MethodConfig
         self.unexpected = 0
-        self.reexecuted = 0  # rollouts executed again after their images were lost
         self.errors = 0
         self.exit_code = None
         self.running = False
@@ -343,21 +347,23 @@ class LearnerNode(Node):
 
         try:
             obj = parse_json_message(msg, ("rollout_id",))
-            if obj.get("status") == "timeout":
-                if self._check_id(obj, "a vision timeout", "score"):
-                    if obj.get("after") == self._score_after(self.flight):
-                        self._execute_again(obj.get("message", ""))
-                    else:  # the answer to a request of an earlier execution
-                        self.get_logger().info(f"ignored a stale vision timeout for "
-                                               f"{obj['rollout_id']}")
-                return
-            obj = parse_json_message(msg, ("rollout_id", "R_color", "R_depth"))
-            rc, rd = float(obj["R_color"]), float(obj["R_depth"])
-            if not (np.isfinite(rc) and np.isfinite(rd)):
-                raise ValueError("R_color and R_depth must be finite")
+            timeout = obj.get("status") == "timeout"
+            if not timeout:
+                require_fields(obj, ("R_color", "R_depth"))
+                rc, rd = float(obj["R_color"]), float(obj["R_depth"])
+                if not (np.isfinite(rc) and np.isfinite(rd)):
+                    raise ValueError("R_color and R_depth must be finite")
         except (ValueError, TypeError) as exc:
             self.unexpected += 1
             self.get_logger().warning(f"ignored reward terms: {exc}")
+            return
+        if timeout:
+            if self._check_id(obj, "a vision timeout", "score"):
+                if obj.get("after") == self._score_after(self.flight):
+                    self._execute_again(obj.get("message", ""))
+                else:  # the answer to a request of an earlier execution
+                    self.get_logger().info(f"ignored a stale vision timeout for "
+                                           f"{obj['rollout_id']}")
             return
         if not self._check_id(obj, "reward terms", "score"):
             return
@@ -374,7 +380,6 @@ class LearnerNode(Node):
         f = self.flight
         f["req"] = dataclasses.replace(f["req"], attempt=f["req"].attempt + 1)
         f["result"], f["sent"] = None, 0.0
-        self.reexecuted += 1
         self.stage = "scene" if self.wait_scene else "request"
         self.get_logger().warning(f"{f['req'].rollout_id}: no images ({why}); executing it "
                                   f"again (attempt {f['req'].attempt})")
