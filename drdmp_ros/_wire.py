@@ -1,0 +1,270 @@
+"""Conversions between drdmp_core's wire records and the drdmp_interfaces messages.
+
+The core's records (:class:`drdmp_core.RolloutRequest`, :class:`drdmp_core.RolloutResult`,
+:class:`drdmp_core.ScoreRequest`, :class:`drdmp_core.RewardTerms`) stay plain Python; the
+nodes send and receive them as typed messages (``drdmp_interfaces/msg/*``). Every ``*_to_msg``
+builds a message of the generated class; every ``msg_to_*`` reads any object with the message's
+attributes (a received rclpy message, or a message decoded from a bag by ``mcap_ros2`` without
+the interfaces installed) and returns the core record, validated by the record itself.
+
+Floats travel as float64, so a round trip is exact: a request rebuilt from its message has the
+same :attr:`~drdmp_core.RolloutRequest.sha256` (the digest answers name), which
+:func:`msg_to_request` checks against the message's ``request_digest`` when one is given.
+Stamps are integer nanoseconds on the core side; "not set" (None) is a zero stamp with the
+message's flag (``sent``) or status saying so, and NaN where the core has None for a float.
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+from builtin_interfaces.msg import Duration, Time
+
+from drdmp_core import DMP, RewardTerms, RolloutRequest, RolloutResult, ScoreRequest
+
+__all__ = [
+    "msg_to_request",
+    "msg_to_result",
+    "msg_to_reward_terms",
+    "msg_to_score_request",
+    "request_to_msg",
+    "result_to_msg",
+    "reward_terms_to_msg",
+    "score_request_to_msg",
+]
+
+_NS = 1_000_000_000
+
+
+def _interfaces():
+    # imported on first use: drdmp_ros modules that never send typed messages import this one
+    # without the interfaces package being built
+    from drdmp_interfaces import msg
+
+    return msg
+
+
+def _ns(stamp, name: str) -> int:
+    """``builtin_interfaces/Time`` or ``Duration`` (any object with sec, nanosec) -> ns."""
+    try:
+        sec, nanosec = int(stamp.sec), int(stamp.nanosec)
+    except (AttributeError, TypeError, ValueError):
+        raise ValueError(f"{name}: expected a stamp with sec and nanosec, got "
+                         f"{type(stamp).__name__}") from None
+    if not 0 <= nanosec < _NS:
+        raise ValueError(f"{name}.nanosec: expected an integer in [0, 1e9), got {nanosec}")
+    return sec * _NS + nanosec
+
+
+def _stamp(ns: int, cls=Time):
+    sec, nanosec = divmod(int(ns), _NS)
+    return cls(sec=sec, nanosec=nanosec)
+
+
+def _floats(name: str, v) -> np.ndarray:
+    """A sequence field (array.array, list, numpy array) -> float64 copy, shape (n,)."""
+    try:
+        a = np.array(v, dtype=np.float64)
+    except (TypeError, ValueError):
+        raise ValueError(f"{name}: expected numbers") from None
+    if a.ndim != 1:
+        raise ValueError(f"{name}: expected a flat sequence, got shape {a.shape}")
+    return a
+
+
+def _text(name: str, v) -> str:
+    if not isinstance(v, str):
+        raise ValueError(f"{name}: expected a string, got {type(v).__name__}")
+    return v
+
+
+# ---------------------------------------------------------------------------- DMP
+def _dmp_to_msg(dmp: DMP):
+    m = _interfaces().DmpSpec()
+    m.n_dims, m.n_basis, m.n_steps = int(dmp.n_dims), int(dmp.n_basis), int(dmp.n_steps)
+    m.duration, m.alpha_z = float(dmp.duration), float(dmp.alpha_z)
+    m.beta_z, m.alpha_x = float(dmp.beta_z), float(dmp.alpha_x)
+    m.widths = np.asarray(dmp.widths, dtype=np.float64).tolist()
+    m.centers = np.asarray(dmp.centers, dtype=np.float64).tolist()
+    return m
+
+
+def _msg_to_dmp(m) -> DMP:
+    spec = {"n_dims": int(m.n_dims), "n_basis": int(m.n_basis), "n_steps": int(m.n_steps),
+            "duration": float(m.duration), "alpha_z": float(m.alpha_z),
+            "beta_z": float(m.beta_z), "alpha_x": float(m.alpha_x),
+            "widths": _floats("request.dmp.widths", m.widths).tolist(),
+            "centers": _floats("request.dmp.centers", m.centers).tolist()}
+    try:
+        return DMP.from_dict(spec)
+    except (TypeError, ValueError) as exc:
+        raise ValueError(f"request.dmp: {exc}") from None
+
+
+# ---------------------------------------------------------------------------- request
+def request_to_msg(req: RolloutRequest):
+    """:class:`drdmp_core.RolloutRequest` -> ``drdmp_interfaces/msg/RolloutRequest``.
+
+    ``f`` (Nt, d) is sent row-major with ``f_shape = (Nt, d)``; ``request_digest`` is the
+    request's sha256.
+    """
+    m = _interfaces().RolloutRequest()
+    m.session_id, m.request_digest = req.session, req.sha256
+    m.rollout_id, m.epoch, m.index, m.attempt = req.rollout_id, req.epoch, req.index, req.attempt
+    m.params = req.params.tolist()
+    m.dmp = _dmp_to_msg(req.dmp)
+    m.y0, m.g = req.y0.tolist(), req.g.tolist()
+    m.f = np.ascontiguousarray(req.f).ravel().tolist()
+    m.f_shape = [int(n) for n in req.f.shape]
+    return m
+
+
+def msg_to_request(m) -> RolloutRequest:
+    """A RolloutRequest message -> :class:`drdmp_core.RolloutRequest`.
+
+    Raises
+    ------
+    ValueError
+        Naming the field: a DMP the core refuses, ``f_shape`` other than (dmp.n_steps,
+        dmp.n_dims) or ``f`` of another length, NaN or infinite values, wrong shapes, or a
+        non-empty ``request_digest`` that is not the sha256 of the content.
+    """
+    dmp = _msg_to_dmp(m.dmp)
+    shape = tuple(int(n) for n in m.f_shape)
+    if shape != (dmp.n_steps, dmp.n_dims):
+        raise ValueError(f"request.f_shape: expected (Nt, d) = ({dmp.n_steps}, {dmp.n_dims}), "
+                         f"got {shape}")
+    f = _floats("request.f", m.f)
+    if f.size != shape[0] * shape[1]:
+        raise ValueError(f"request.f: expected {shape[0]} x {shape[1]} = {shape[0] * shape[1]} "
+                         f"values, got {f.size}")
+    req = RolloutRequest(rollout_id=_text("request.rollout_id", m.rollout_id),
+                         epoch=int(m.epoch), index=int(m.index),
+                         params=_floats("request.params", m.params), dmp=dmp,
+                         y0=_floats("request.y0", m.y0), g=_floats("request.g", m.g),
+                         f=f.reshape(shape), attempt=int(m.attempt),
+                         session=_text("request.session_id", m.session_id))
+    digest = _text("request.request_digest", m.request_digest)
+    if digest and digest != req.sha256:
+        raise ValueError(f"request.request_digest: {digest[:12]}... is not the sha256 of the "
+                         f"request's content ({req.sha256[:12]}...)")
+    return req
+
+
+# ---------------------------------------------------------------------------- result
+def result_to_msg(res: RolloutResult):
+    """:class:`drdmp_core.RolloutResult` -> ``drdmp_interfaces/msg/RolloutResult``.
+
+    ``acc_t`` is empty unless done; ``final_error`` and an unknown ``ik_residual`` are NaN;
+    ``sent`` says whether the start and end stamps are set (zero otherwise).
+    """
+    m = _interfaces().RolloutResult()
+    m.session_id, m.request_digest = res.session, res.request_sha256
+    m.rollout_id, m.attempt, m.status, m.reason = (res.rollout_id, res.attempt, res.status,
+                                                   res.reason)
+    m.acc_t = [] if res.acc_t is None else res.acc_t.tolist()
+    m.time_scale, m.dt = float(res.time_scale), float(res.dt)
+    m.duration = _stamp(res.total_ns, Duration)
+    m.ik_residual = float(res.ik_residual)
+    m.sent = res.start_ns is not None
+    m.start_stamp = _stamp(res.start_ns or 0)
+    m.end_stamp = _stamp(res.end_ns or 0)
+    m.joint_states = int(res.joint_states)
+    m.final_error = math.nan if res.final_error is None else float(res.final_error)
+    return m
+
+
+def msg_to_result(m, n_steps: int | None = None) -> RolloutResult:
+    """A RolloutResult message -> :class:`drdmp_core.RolloutResult`.
+
+    Parameters
+    ----------
+    m : RolloutResult message (or a decoded equivalent)
+    n_steps : int, optional
+        N_t: the length a done rollout's ``acc_t`` must have.
+
+    Raises
+    ------
+    ValueError
+        Naming the field (:class:`drdmp_core.RolloutResult`'s checks: status, costs, timing).
+    """
+    status = _text("result.status", m.status)
+    done = status == "done"
+    acc = _floats("result.acc_t", m.acc_t)
+    if not done and acc.size:
+        raise ValueError(f"result.acc_t: expected no costs for a {status} rollout, got "
+                         f"{acc.size}")
+    sent = bool(m.sent)
+    final = float(m.final_error)
+    res = RolloutResult(
+        rollout_id=_text("result.rollout_id", m.rollout_id), status=status,
+        acc_t=acc if done else None, time_scale=float(m.time_scale), dt=float(m.dt),
+        total_ns=_ns(m.duration, "result.duration"), ik_residual=float(m.ik_residual),
+        attempt=int(m.attempt), reason=_text("result.reason", m.reason),
+        start_ns=_ns(m.start_stamp, "result.start_stamp") if sent else None,
+        end_ns=_ns(m.end_stamp, "result.end_stamp") if sent else None,
+        joint_states=int(m.joint_states),
+        final_error=final if done else (None if math.isnan(final) else final),
+        session=_text("result.session_id", m.session_id),
+        request_sha256=_text("result.request_digest", m.request_digest))
+    return res if n_steps is None else res.check_steps(n_steps)
+
+
+# ---------------------------------------------------------------------------- score request
+def score_request_to_msg(req: ScoreRequest, attempt: int = 0):
+    """:class:`drdmp_core.ScoreRequest` -> ``drdmp_interfaces/msg/ScoreRequest``.
+
+    ``attempt`` is the execution attempt of the rollout whose images are asked for (carried
+    for the reader; not part of the request's digest).
+    """
+    m = _interfaces().ScoreRequest()
+    m.session_id, m.request_digest = req.session, req.sha256
+    m.rollout_id, m.attempt = req.rollout_id, int(attempt)
+    m.after = _stamp(req.after_ns)
+    return m
+
+
+def msg_to_score_request(m) -> ScoreRequest:
+    """A ScoreRequest message -> :class:`drdmp_core.ScoreRequest` (ValueError naming the
+    field; a non-empty ``request_digest`` must be the request's sha256)."""
+    req = ScoreRequest(rollout_id=_text("score_request.rollout_id", m.rollout_id),
+                       after_ns=_ns(m.after, "score_request.after"),
+                       session=_text("score_request.session_id", m.session_id))
+    digest = _text("score_request.request_digest", m.request_digest)
+    if digest and digest != req.sha256:
+        raise ValueError(f"score_request.request_digest: {digest[:12]}... is not the sha256 "
+                         f"of the request's content ({req.sha256[:12]}...)")
+    return req
+
+
+# ---------------------------------------------------------------------------- reward terms
+def reward_terms_to_msg(terms: RewardTerms, attempt: int = 0):
+    """:class:`drdmp_core.RewardTerms` -> ``drdmp_interfaces/msg/RewardTerms`` (NaN where the
+    core has NaN, zero stamps where it has None; ``attempt`` echoes the score request's)."""
+    m = _interfaces().RewardTerms()
+    m.session_id, m.request_digest = terms.session, terms.request_sha256
+    m.rollout_id, m.attempt, m.status = terms.rollout_id, int(attempt), terms.status
+    m.r_color, m.r_depth = float(terms.R_color), float(terms.R_depth)
+    m.a, m.b, m.ratio = float(terms.a), float(terms.b), float(terms.ratio)
+    m.valid, m.message = bool(terms.valid), terms.message
+    m.image_stamp = _stamp(terms.image_ns or 0)
+    m.after = _stamp(terms.after_ns or 0)
+    return m
+
+
+def msg_to_reward_terms(m) -> RewardTerms:
+    """A RewardTerms message -> :class:`drdmp_core.RewardTerms` (ValueError naming the field).
+
+    A scored message's ``image_stamp`` is the image pair's; a timeout's ``after`` the request's.
+    """
+    status = _text("reward.status", m.status)
+    scored = status == "scored"
+    return RewardTerms(
+        rollout_id=_text("reward.rollout_id", m.rollout_id), status=status,
+        R_color=float(m.r_color), R_depth=float(m.r_depth), a=float(m.a), b=float(m.b),
+        ratio=float(m.ratio), valid=bool(m.valid), message=_text("reward.message", m.message),
+        image_ns=_ns(m.image_stamp, "reward.image_stamp") if scored else None,
+        after_ns=None if scored else _ns(m.after, "reward.after"),
+        session=_text("reward.session_id", m.session_id),
+        request_sha256=_text("reward.request_digest", m.request_digest))
