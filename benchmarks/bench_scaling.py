@@ -104,12 +104,15 @@ def main(argv=None) -> int:
     ap.add_argument("--nf", type=int, nargs="+", default=[10, 20, 40])
     ap.add_argument("--nt", type=int, nargs="+", default=[100, 200, 400, 800])
     ap.add_argument("--k", type=int, nargs="+", default=[12, 24, 48, 96])
+    ap.add_argument("--vars", nargs="+", default=["d", "nf", "nt", "k"],
+                    choices=["d", "nf", "nt", "k"], help="the sizes to vary (default: all four)")
     ap.add_argument("--rounds", type=int, default=5)
     ap.add_argument("--warmup", type=int, default=3)
     ap.add_argument("--cov-rate", type=float, default=1.0,
                     help="covariance learning rate (1.0: the low-rank covariance path)")
     a = ap.parse_args(argv)
-    ranges = {"d": a.d, "nf": a.nf, "nt": a.nt, "k": a.k}
+    ranges = {v: vals for v, vals in {"d": a.d, "nf": a.nf, "nt": a.nt, "k": a.k}.items()
+              if v in a.vars}
     print(f"base point {BASE}, reuse 4, cov_rate {a.cov_rate}; CPU ms per ask + tell, median of "
           f"{a.rounds} interleaved rounds; exponent = slope of log time against log size")
     slopes = {}
@@ -122,7 +125,7 @@ def main(argv=None) -> int:
             print(f"{name:9s} {var:>2s} exponent {slope:5.2f} (last step {last:5.2f})  "
                   f"[{cells}] ms  r = {dims}  ({time.perf_counter() - t0:.0f} s)", flush=True)
     print("\nexponent fitted over all sizes (between the two largest)")
-    print("| method | d | N_f | N_t | K |\n|---|---|---|---|---|")
+    print("| method | " + " | ".join(ranges) + " |\n" + "|---" * (len(ranges) + 1) + "|")
     for name in a.methods:
         print(f"| {name} | " + " | ".join(f"{slopes[(name, v)][0]:.2f} ({slopes[(name, v)][1]:.2f})"
                                           for v in ranges) + " |")

@@ -235,7 +235,8 @@ def _forced_response(U: np.ndarray, coeffs, axis: int) -> tuple[np.ndarray, ...]
     Parameters
     ----------
     U : ndarray, shape (..., Nt, ...)
-        Scaled forcing ``tau^2 f``; time runs along ``axis``.
+        Scaled forcing ``tau^2 f``; time runs along ``axis``. Overwritten (the callers pass
+        a temporary): its first step is set to 0 before filtering.
     coeffs : tuple
         Output of :func:`_filter_coefficients`.
     axis : int
@@ -246,18 +247,32 @@ def _forced_response(U: np.ndarray, coeffs, axis: int) -> tuple[np.ndarray, ...]
     y, yd, ydd : ndarray, same shape as ``U``
     """
     den, num_y, _, _, dt = coeffs
-    U1 = U.copy()
-    first = [slice(None)] * U.ndim
-    first[axis] = 0
-    first = tuple(first)
-    U1[first] = 0.0  # u[0] acts on ydd[0] only, not on the state
+    first, later, earlier = ([slice(None)] * U.ndim for _ in range(3))
+    first[axis], later[axis], earlier[axis] = 0, slice(1, None), slice(None, -1)
+    first, later, earlier = tuple(first), tuple(later), tuple(earlier)
+    u0 = U[first].copy()
+    U[first] = 0.0  # u[0] acts on ydd[0] only, not on the state
     # one filter for e = y - g; yd and ydd are its backward differences (the numerators
     # num_yd, num_ydd of _filter_coefficients), with e[-1] = e[0] = 0 and yd[0] = 0
-    y = lfilter(num_y, den, U1, axis=axis)
-    yd = np.diff(y, axis=axis, prepend=0.0) / dt
-    ydd = np.diff(yd, axis=axis, prepend=0.0) / dt
-    ydd[first] = U[first]
-    return y, yd, ydd
+    y = lfilter(num_y, den, U, axis=axis)
+    return y, *_backward_differences(y, dt, first, later, earlier, u0)
+
+
+def _backward_differences(y, dt, first, later, earlier, u0):
+    """yd = diff(y, prepend=0) / dt and ydd = diff(yd, prepend=0) / dt with ydd[0] = u0.
+
+    The same operations as ``np.diff(..., prepend=0.0) / dt`` (bit for bit), written into
+    preallocated arrays instead of concatenating a padded copy first.
+    """
+    yd = np.empty_like(y)
+    yd[first] = y[first]
+    np.subtract(y[later], y[earlier], out=yd[later])
+    yd /= dt
+    ydd = np.empty_like(yd)
+    ydd[first] = u0
+    np.subtract(yd[later], yd[earlier], out=ydd[later])
+    ydd[later] /= dt
+    return yd, ydd
 
 
 def _free_coefficients(n_steps: int, dt: float, tau: float, alpha_z: float, beta_z: float):
@@ -708,6 +723,11 @@ class DMP:
             F = as_array("F", F, shape=(Nt, d), names=("Nt", "d"))[None]
         else:
             as_array("F", F, shape=(None, Nt, d), names=("K", "Nt", "d"))
+        return self._forcing_response_unchecked(F)
+
+    def _forcing_response_unchecked(self, F: np.ndarray) -> tuple[np.ndarray, ...]:
+        """:meth:`forcing_response` of a finite (K, Nt, d) array, without the input checks (for
+        the learner, which builds F itself)."""
         return _forced_response(self.tau**2 * F, self._coeffs, axis=1)
 
     def free_response(self, y0, g, yd0=None) -> tuple[np.ndarray, np.ndarray, np.ndarray]:

@@ -440,9 +440,11 @@ class Learner:
         else:
             B = self._response_matrix()[3 * nt:, :m]  # the forcing rows: phi_s g
             f = (B @ W).reshape(nt, K, d).transpose(1, 0, 2) + noise
-            y, yd, ydd = self.dmp.forcing_response(f)
+            y, yd, ydd = self.dmp._forcing_response_unchecked(f)  # f is finite: built here
             y0, yd0, ydd0 = self.dmp.free_response(self.y0, self.goal)
-            y, yd, ydd = y + y0, yd + yd0, ydd + ydd0
+            y += y0
+            yd += yd0
+            ydd += ydd0
         return Batch(params=params, noise=noise, y=y, yd=yd, ydd=ydd, f=f, t=self.dmp.t,
                      epoch=self.epoch)
 

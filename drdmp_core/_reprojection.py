@@ -86,6 +86,7 @@ from drdmp_core._mcmu import check_omegas, check_phi
 from drdmp_core._validation import as_array, check_positive
 
 __all__ = [
+    "LARGE_SYSTEM",
     "PINV_RCOND",
     "RCOND_BASIS",
     "RCOND_SOLVE",
@@ -111,6 +112,12 @@ RCOND_SOLVE = 1e-10
 #: and the dense reference). numpy's default (~ n eps) would invert the rounding noise of a
 #: numerically computed M, whose entries carry errors ~ eps cond(O_hat Psi_hat^T).
 PINV_RCOND = 1e-10
+#: Latent size r_hat N_f from which the reprojection takes its large-system routes: the LU of
+#: the tall P completed blockwise instead of a QR of P and a second LU (:func:`_pinv_core_factors`),
+#: and an eigen-decomposition of W^T W instead of the SVD of W (:func:`_truncated_pinv`); 2-3x
+#: less work, the same operator up to rounding. Below it the earlier routes are kept: every task
+#: of the paper (r_hat N_f <= 240) gives the same numbers bit for bit as before.
+LARGE_SYSTEM = 512
 
 
 @dataclass(frozen=True)
@@ -331,6 +338,33 @@ def _null_space_of_transpose(P: np.ndarray) -> np.ndarray:
     return N0
 
 
+def _completion_K(AtA: np.ndarray, N0: np.ndarray, basis: ReprojectionBasis, r_hat: int
+                  ) -> np.ndarray:
+    """K = Q (I kron S^2) Q N0 of :func:`_pinv_core_factors`, columns scaled to unit norm."""
+    QN0 = AtA @ N0
+    s2 = np.tile(np.sum(basis.R**2, axis=1), r_hat)  # diag of I kron S^2 (rows of R = S V^T)
+    K = AtA @ (s2[:, None] * QN0)
+    K /= np.linalg.norm(K, axis=0)
+    return K
+
+
+def _pinv_core_factors_qr(AtA, AtB, basis, r_hat):
+    """The r < r_hat case of :func:`_pinv_core_factors` below :data:`LARGE_SYSTEM`: N0 from a QR
+    of P, then one LU of [P, K] (the route of earlier versions, kept for small systems so that
+    their results stay the same bit for bit)."""
+    K = _completion_K(AtA, _null_space_of_transpose(AtB), basis, r_hat)
+    factors = _lu_checked(np.hstack([AtB, K]))
+    return None if factors is None else (*factors, 1)
+
+
+def _row_permutation(piv: np.ndarray, m: int) -> np.ndarray:
+    """Row order p of LAPACK's sequential interchanges ``piv`` (0-based): A[p] = L U."""
+    p = np.arange(m)
+    for i, j in enumerate(piv):
+        p[i], p[j] = p[j], p[i]
+    return p
+
+
 def _pinv_core_factors(AtA: np.ndarray, AtB: np.ndarray, basis: ReprojectionBasis, r_hat: int,
                        r: int):
     """LU factors giving M^+ for r <= r_hat and rank(G) = Nf, without forming M (None if ill-posed).
@@ -342,19 +376,55 @@ def _pinv_core_factors(AtA: np.ndarray, AtB: np.ndarray, basis: ReprojectionBasi
 
         M^+ = Y^-1 Z_1 X^-1,  N^+ = Z_2 X^-1,  [Z_1; Z_2] = [P, K]^-1 Q,  K = Q (I kron S^2) Q N0.
 
-    For r = r_hat there is no N and M^-1 = Y^-1 P^-1 Q X^-1. Returns the LU factors (lu, piv) of
-    [P, K] (of P for r = r_hat), for :class:`SolveMap`, or None when it is ill-conditioned.
+    For r = r_hat there is no N and M^-1 = Y^-1 P^-1 Q X^-1.
+
+    For r < r_hat and n_hat >= :data:`LARGE_SYSTEM`, one LU with partial pivoting of the tall P
+    (n_hat, n), P[p] = [L_1; L_2] U, gives both N0 and the factors of [P, K]: null(P^T) is
+    spanned by the z with z[p] = [-L_1^-T L_2^T; I] (orthonormalised by a thin QR of n_hat - n
+    columns), and the first n steps of the LU of [P, K] are those of P, so its factors are
+    completed by the Schur complement K[p]_2 - L_2 L_1^-1 K[p]_1 of n_hat - n rows (the pivots
+    LAPACK's LU of [P, K] would choose, up to rounding). Below :data:`LARGE_SYSTEM` a QR of P
+    gives N0 and a second LU factorises [P, K] (the earlier route, about 2.5x the work).
+
+    Returns
+    -------
+    factors : (lu, piv, trans) or None
+        LU factors for ``lapack.dgetrs(lu, piv, V, trans=trans)`` solving [P, K] Z = V (P Z = V
+        for r = r_hat), for :class:`SolveMap`; None when the system is ill-conditioned.
     """
     n_hat = AtA.shape[0]
     n = AtB.shape[1]
     if n == n_hat:
-        return _lu_checked(AtB)
-    N0 = _null_space_of_transpose(AtB)
-    QN0 = AtA @ N0
-    s2 = np.tile(np.sum(basis.R**2, axis=1), r_hat)  # diag of I kron S^2 (rows of R = S V^T)
-    K = AtA @ (s2[:, None] * QN0)
-    K /= np.linalg.norm(K, axis=0)
-    return _lu_checked(np.hstack([AtB, K]))
+        factors = _lu_checked(AtB)
+        return None if factors is None else (*factors, 1)
+    if n_hat < LARGE_SYSTEM:
+        return _pinv_core_factors_qr(AtA, AtB, basis, r_hat)
+    lu, piv, info = lapack.dgetrf(AtB, overwrite_a=False)
+    if info != 0:  # an exactly singular pivot: P is not of full column rank
+        return None
+    p = _row_permutation(piv, n_hat)
+    L1, L2 = lu[:n], lu[n:]
+    X = sla.solve_triangular(L1, L2.T, trans="T", lower=True, unit_diagonal=True,
+                             check_finite=False)  # L_1^-T L_2^T, (n, n_hat - n)
+    Z = np.empty((n_hat, n_hat - n))
+    Z[p[:n]] = -X
+    Z[p[n:]] = np.eye(n_hat - n)
+    K = _completion_K(AtA, np.linalg.qr(Z)[0], basis, r_hat)  # N0: orthonormal null(P^T)
+    Kp = K[p]
+    U12 = sla.solve_triangular(L1, Kp[:n], lower=True, unit_diagonal=True, check_finite=False)
+    lu_s, piv_s, info = lapack.dgetrf(Kp[n:] - L2 @ U12, overwrite_a=True)
+    if info != 0:
+        return None
+    full = np.empty((n_hat, n_hat), order="F")
+    full[:n, :n] = L1
+    full[n:, :n] = L2[_row_permutation(piv_s, n_hat - n)]  # the Schur pivots swap L_2's rows
+    full[:n, n:] = U12
+    full[n:, n:] = lu_s
+    anorm = max(np.abs(AtB).sum(axis=0).max(), np.abs(K).sum(axis=0).max())  # ||[P, K]||_1
+    rcond, info2 = lapack.dgecon(full, anorm, norm="1")
+    if info2 != 0 or not rcond > RCOND_SOLVE:
+        return None
+    return full, np.concatenate([piv, piv_s + n]).astype(piv.dtype), 0
 
 
 class MatrixMap:
@@ -420,13 +490,15 @@ class SolveMap:
     triangular solve, O((r_hat k)^2) per vector.
     """
 
-    def __init__(self, lu, piv, AtA: np.ndarray, basis: ReprojectionBasis, n: int) -> None:
-        self.lu, self.piv, self.AtA, self.basis, self.n = lu, piv, AtA, basis, int(n)
+    def __init__(self, lu, piv, trans: int, AtA: np.ndarray, basis: ReprojectionBasis,
+                 n: int) -> None:
+        self.lu, self.piv, self.trans = lu, piv, int(trans)
+        self.AtA, self.basis, self.n = AtA, basis, int(n)
 
     def apply(self, X: np.ndarray) -> np.ndarray:
         """Rows X (m, r_hat Nf) -> (m, r Nf)."""
         V = self.AtA @ _kron_apply(self.basis.R, X.T)  # Q (I kron R) x, (r_hat k, m)
-        Y, info = lapack.dgetrs(self.lu, self.piv, V, trans=1)
+        Y, info = lapack.dgetrs(self.lu, self.piv, V, trans=self.trans)
         if info != 0:  # pragma: no cover - LAPACK argument error
             raise np.linalg.LinAlgError(f"dgetrs failed with info={info}")
         return _kron_apply(self.basis.R_pinv, Y[: self.n]).T
@@ -611,9 +683,15 @@ def _truncated_pinv(AtA, AtB, BtB, min_sv):
         W = sla.solve_triangular(L_B, W.T, lower=True, check_finite=False).T  # W L_B^-T
     else:
         W = np.linalg.lstsq(L_B, W.T, rcond=PINV_RCOND)[0].T
-    U, S, Vt = np.linalg.svd(W, full_matrices=False)
-    keep = S >= min_sv
-    Wk_pinv = (Vt[keep].T / S[keep]) @ U[:, keep].T  # (r k, r_hat k)
+    if W.shape[0] < LARGE_SYSTEM:
+        U, S, Vt = np.linalg.svd(W, full_matrices=False)
+        keep = S >= min_sv
+        Wk_pinv = (Vt[keep].T / S[keep]) @ U[:, keep].T  # (r k, r_hat k)
+    else:  # W_k^+ = V_k S_k^-2 V_k^T W^T from eigh(W^T W): half an SVD's work
+        lam, V = np.linalg.eigh(W.T @ W)
+        keep = lam >= min_sv**2
+        Vk = V[:, keep]
+        Wk_pinv = (Vk / lam[keep]) @ (Vk.T @ W.T)
     if tri_B:
         left = sla.solve_triangular(L_B.T, Wk_pinv, lower=False, check_finite=False)
     else:
