@@ -197,6 +197,7 @@ class Learner:
         self.history: list[dict] = []
         self._pending: Batch | None = None
         self._responses: np.ndarray | None = None
+        self._free: tuple | None = None  # (y0, goal, free response) of the last noisy batch
 
     # ------------------------------------------------------------------ construction
     @classmethod
@@ -394,6 +395,14 @@ class Learner:
             self._responses = self.dmp.response_matrix(self.family.segment_basis())
         return self._responses
 
+    def _free_response(self) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """DMP.free_response of (y0, goal), each (1, Nt, d), recomputed only when they change."""
+        if (self._free is None or not np.array_equal(self._free[0], self.y0)
+                or not np.array_equal(self._free[1], self.goal)):
+            self._free = (self.y0.copy(), self.goal.copy(),
+                          self.dmp.free_response(self.y0, self.goal))
+        return self._free[2]
+
     def trajectories(self, params, noise=None) -> Batch:
         """Trajectories of given latent parameters (no sampling, no state change).
 
@@ -441,7 +450,7 @@ class Learner:
             B = self._response_matrix()[3 * nt:, :m]  # the forcing rows: phi_s g
             f = (B @ W).reshape(nt, K, d).transpose(1, 0, 2) + noise
             y, yd, ydd = self.dmp._forcing_response_unchecked(f)  # f is finite: built here
-            y0, yd0, ydd0 = self.dmp.free_response(self.y0, self.goal)
+            y0, yd0, ydd0 = self._free_response()
             y += y0
             yd += yd0
             ydd += ydd0

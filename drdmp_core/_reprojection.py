@@ -37,6 +37,10 @@ orthonormal basis of null(P^T); then N^T M = 0, so [M N]^-1 = [M^+; N^+], and in
 reduces to one LU solve [P, K]^-1 Q with K = Q (I kron S^2) Q N0 (derivation in ``_pinv_core``),
 which also gives e = -N N^+ mu_hat. That LU solve and the two products M^+ Sigma_hat M^+^T
 dominate the cost (a few (r_hat Nf)^3 flops; about 6.5 ms single-threaded for r_hat Nf = 280).
+From r_hat Nf = :data:`LARGE_SYSTEM` on, N0 and the LU of [P, K] both come from one LU of the
+tall P (:func:`_pinv_core_factors`) and the truncated operator from an eigen-decomposition
+instead of an SVD (:func:`_truncated_pinv`); below it the earlier routes are kept, so the
+results of small systems are unchanged bit for bit.
 
 Every factorisation is checked with a LAPACK condition estimate; when one is ill-conditioned
 (reciprocal condition below ``RCOND_SOLVE``, or r > r_hat, or rank(G) < Nf) the code forms M
