@@ -399,3 +399,23 @@ def test_ask_shrinks_towards_the_mean_when_redrawing_does_not_help():
     assert d.max() < 1e-2 * d_free.min()
     with pytest.raises(ValueError, match="feasible: expected 8 booleans"):
         _make("cmu", 1, 3, None, rollouts=8).ask(lambda b: np.ones(3, bool))
+
+
+def test_noisy_trajectories_follow_a_changed_start_and_goal():
+    # the noisy path reuses the free response of (y0, goal) across batches; it must notice when
+    # either changes, in place or by assignment. Reference: the noise-free product path (which
+    # reads y0 and goal directly) plus the response to the noise alone (the DMP is affine).
+    learner = _make("cmu", 1, 3, None, noise_std=0.05)
+    rng = np.random.default_rng(3)
+    params = learner.mu_w + 0.01 * rng.standard_normal((4, learner.mu_w.size))
+    noise = 0.05 * rng.standard_normal((4, NT, D))
+    noise_y = learner.dmp.forcing_response(noise)[0]
+    learner.trajectories(params, noise)  # fills the cached free response
+    for change in ("in place", "assigned"):
+        if change == "in place":
+            learner.goal[:] = learner.goal + 0.3
+        else:
+            learner.y0 = learner.y0 - 0.2
+        got = learner.trajectories(params, noise).y
+        expected = learner.trajectories(params).y + noise_y
+        np.testing.assert_allclose(got, expected, atol=1e-9, err_msg=change)
