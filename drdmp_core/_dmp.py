@@ -263,6 +263,20 @@ def _backward_differences(y, dt, first, later, earlier, u0):
 
     The same operations as ``np.diff(..., prepend=0.0) / dt`` (bit for bit), written into
     preallocated arrays instead of concatenating a padded copy first.
+
+    Parameters
+    ----------
+    y : ndarray, shape (..., Nt, ...)
+        Positions, time along the axis that ``first``, ``later`` and ``earlier`` index.
+    dt : float
+    first, later, earlier : tuple of slices
+        Index the first step, steps 1..Nt-1 and steps 0..Nt-2 along the time axis.
+    u0 : ndarray, shape of ``y[first]``
+        The scaled forcing of the first step, which is ydd[0].
+
+    Returns
+    -------
+    yd, ydd : ndarray, shape of ``y``
     """
     yd = np.empty_like(y)
     yd[first] = y[first]

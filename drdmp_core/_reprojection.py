@@ -344,7 +344,11 @@ def _null_space_of_transpose(P: np.ndarray) -> np.ndarray:
 
 def _completion_K(AtA: np.ndarray, N0: np.ndarray, basis: ReprojectionBasis, r_hat: int
                   ) -> np.ndarray:
-    """K = Q (I kron S^2) Q N0 of :func:`_pinv_core_factors`, columns scaled to unit norm."""
+    """K = Q (I kron S^2) Q N0 of :func:`_pinv_core_factors`, columns scaled to unit norm.
+
+    AtA is Q, shape (n_hat, n_hat); N0 an orthonormal basis of null(P^T), shape (n_hat, m) with
+    m = n_hat - n; returns K, shape (n_hat, m).
+    """
     QN0 = AtA @ N0
     s2 = np.tile(np.sum(basis.R**2, axis=1), r_hat)  # diag of I kron S^2 (rows of R = S V^T)
     K = AtA @ (s2[:, None] * QN0)
@@ -355,7 +359,11 @@ def _completion_K(AtA: np.ndarray, N0: np.ndarray, basis: ReprojectionBasis, r_h
 def _pinv_core_factors_qr(AtA, AtB, basis, r_hat):
     """The r < r_hat case of :func:`_pinv_core_factors` below :data:`LARGE_SYSTEM`: N0 from a QR
     of P, then one LU of [P, K] (the route of earlier versions, kept for small systems so that
-    their results stay the same bit for bit)."""
+    their results stay the same bit for bit).
+
+    AtA (n_hat, n_hat) and AtB (n_hat, n) as in :func:`_pinv_core_factors`; returns (lu, piv, 1)
+    with the factors of [P, K]^T, or None when ill-conditioned.
+    """
     K = _completion_K(AtA, _null_space_of_transpose(AtB), basis, r_hat)
     factors = _lu_checked(np.hstack([AtB, K]))
     return None if factors is None else (*factors, 1)
@@ -492,6 +500,20 @@ class SolveMap:
     M^+ x = (I kron R^+) [Z_1 ((I kron R) x)] with [Z_1; Z_2] = [P, K]^-1 Q (:func:`_pinv_core`):
     the LU factors of [P, K] (one (r_hat k)^3 factorisation) are kept and every application is a
     triangular solve, O((r_hat k)^2) per vector.
+
+    Attributes
+    ----------
+    lu : ndarray, shape (r_hat k, r_hat k)
+        LAPACK LU factors of [P, K] (``trans = 0``) or of its transpose (``trans = 1``).
+    piv : ndarray, shape (r_hat k,)
+        Their 0-based row interchanges.
+    trans : int
+        ``trans`` of ``lapack.dgetrs`` that solves [P, K] Z = V with these factors.
+    AtA : ndarray, shape (r_hat k, r_hat k)
+        Q = A~^T A~.
+    basis : ReprojectionBasis
+    n : int
+        r k, the new latent size.
     """
 
     def __init__(self, lu, piv, trans: int, AtA: np.ndarray, basis: ReprojectionBasis,
