@@ -13,7 +13,8 @@ median time per size and the exponent, the least-squares slope of log(time) agai
 with the slope between the two largest sizes (closer to the asymptotic exponent where a fixed
 per-update cost dominates the small sizes).
 
-Run: ``.venv/bin/python benchmarks/bench_scaling.py [--rounds 5] [--methods dmp idr ...]``
+Run: ``.venv/bin/python benchmarks/bench_scaling.py [--rounds 5] [--methods dmp idr ...]
+[--vars d]``
 """
 
 from __future__ import annotations
