@@ -10,6 +10,8 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
 from scipy.stats import ortho_group
 
 from drdmp_core import DMP, _reprojection
@@ -133,3 +135,38 @@ def test_truncated_eigh_route_equals_the_svd_route(monkeypatch, flip):
     if flip:  # something was cut: the truncated operator differs from the exact one
         exact = latent_map(old, new, dmp.basis, phi).matrix()
         assert np.linalg.norm(exact, 2) > 2 * np.linalg.norm(svd_route, 2)
+
+
+@settings(max_examples=25, deadline=None)
+@given(d=st.integers(3, 6), drop=st.integers(1, 2), ns=st.integers(2, 3), nf=st.integers(3, 6),
+       seed=st.integers(0, 2**31 - 1), change=st.floats(0.05, 0.5))
+def test_block_lu_route_matches_the_qr_route_on_random_problems(d, drop, ns, nf, seed, change):
+    r_hat = d - 1
+    r = max(1, r_hat - drop)
+    rng = np.random.default_rng(seed)
+    dmp = DMP(n_dims=d, n_basis=nf, n_steps=50)
+    phi = segment_activations(dmp.n_steps, ns)
+    old, new = _omegas(rng, d, r_hat, r, ns, change)
+    small = latent_map(old, new, dmp.basis, phi)
+    with pytest.MonkeyPatch.context() as mp:
+        mp.setattr(_reprojection, "LARGE_SYSTEM", 1)
+        large = latent_map(old, new, dmp.basis, phi)
+    assert type(large) is type(small)
+    X = rng.standard_normal((4, r_hat * nf))
+    design = reprojection_operator_dense(new, new, dmp.basis, phi)  # O Psi^T in omega's basis
+    assert _rel(large.apply(X) @ design.T, small.apply(X) @ design.T) < 1e-8
+
+
+def test_block_lu_route_falls_back_to_the_pseudoinverse_when_p_is_singular(monkeypatch):
+    # a new direction orthogonal to every old one: P = A~^T B~ loses rank, the LU is refused and
+    # the explicit pseudoinverse (the dense reference's answer) is used
+    monkeypatch.setattr(_reprojection, "LARGE_SYSTEM", 1)
+    dmp = DMP(n_dims=4, n_basis=5, n_steps=60)
+    phi = segment_activations(dmp.n_steps, 2)
+    E = np.eye(4)
+    old = np.stack([E[:, :3], E[:, :3]])
+    new = np.stack([E[:, [0, 3]], E[:, [0, 3]]])  # keeps e_0, adds e_3 (unseen), drops e_1, e_2
+    remap = latent_map(old, new, dmp.basis, phi)
+    assert not isinstance(remap, SolveMap)
+    dense = reprojection_operator_dense(old, new, dmp.basis, phi)
+    assert _rel(remap.matrix(), dense) < 1e-8
