@@ -41,6 +41,7 @@ def read_run(bag_dir) -> dict:
     from drdmp_core import parse_reward_terms
     from drdmp_ros._images import image_to_array
     from drdmp_ros._msgs import multiarray_to_array, stamp_to_ns
+    from drdmp_ros._wire import msg_to_reward_terms
     from drdmp_ros.bag import BagReader
 
     run = {"rollouts": {}, "updates": {}, "omega": None, "images": {}, "rewards": {},
@@ -57,7 +58,8 @@ def read_run(bag_dir) -> dict:
             elif m.topic == "/learner/omega":
                 run["omega"] = multiarray_to_array(m.msg)
             elif m.topic == "/vision_reward/reward":
-                terms = parse_reward_terms(m.msg.data)
+                terms = (parse_reward_terms(m.msg.data) if m.type == "std_msgs/msg/String"
+                         else msg_to_reward_terms(m.msg))  # (JSON: bags of earlier versions)
                 run["rewards"][terms.rollout_id] = terms
             elif m.topic in ARM_TOPICS:
                 run["commanded"].append(m.msg)

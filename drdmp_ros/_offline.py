@@ -23,6 +23,7 @@ counted with its reason, and each rollout that cannot be told apart from a forge
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -50,6 +51,7 @@ _MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script")
 REQUEST, OUTCOME, PROGRESS, SETTINGS = ("/learner/rollout_request", "/learner/rollout_outcome",
                                         "/learner/progress", "/learner/settings")
 _STRING = "std_msgs/msg/String"
+_REQUEST_MSG = "drdmp_interfaces/msg/RolloutRequest"
 
 
 def _stack_namespace(topics, bag_dir) -> str:
@@ -87,6 +89,17 @@ def _json_object(m) -> tuple[dict, str]:
     if not isinstance(obj, dict):
         raise _Skip("not a JSON object", type(obj).__name__)
     return obj, text
+
+
+def _typed_request(msg):
+    """A recorded drdmp_interfaces/msg/RolloutRequest -> RolloutRequest (its sha256, which the
+    outcome names, is that of its content: the same as of the JSON text of older bags)."""
+    from drdmp_ros._wire import msg_to_request
+
+    try:
+        return msg_to_request(msg)
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise _Skip("invalid request", str(exc)[:120]) from None
 
 
 def _rewards(value, what: str) -> np.ndarray:
@@ -182,8 +195,13 @@ def read_session(bag_dir) -> dict:
         topic = {ns + t: t for t in (REQUEST, OUTCOME, PROGRESS, SETTINGS)}
         for m in bag.messages(list(topic)):
             try:
-                obj, text = _json_object(m)
                 name = topic[m.topic]
+                if name == REQUEST and m.type == _REQUEST_MSG:  # bags of typed messages
+                    req = _typed_request(m.msg)
+                    by_sha[req.sha256] = req
+                    by_id[req.rollout_id][dataclasses.replace(req, attempt=0).sha256] = req
+                    continue
+                obj, text = _json_object(m)
                 if name == REQUEST:
                     try:
                         req = parse_request(obj)

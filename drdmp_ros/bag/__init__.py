@@ -13,6 +13,7 @@ See docs/bags.md.
 ...     ...
 """
 
+from drdmp_ros.bag._digest import message_sha256
 from drdmp_ros.bag._metadata import BAG_FORMAT_VERSION, read_metadata
 from drdmp_ros.bag._msgdefs import MessageDefinition, message_definition, type_description_hash
 from drdmp_ros.bag._reader import (
@@ -44,6 +45,7 @@ __all__ = [
     "format_bag_info",
     "message_class",
     "message_definition",
+    "message_sha256",
     "read_metadata",
     "reindex_bag",
     "ros_type_name",

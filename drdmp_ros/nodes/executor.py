@@ -1,6 +1,7 @@
 """Executor node: rollout request -> DMP -> IK -> safety envelope -> JointTrajectory per arm.
 
-For each rollout request of the learner (``request_topic``, JSON, docs/ros_stack.md) the node
+For each rollout request of the learner (``request_topic``, drdmp_interfaces/msg/RolloutRequest,
+docs/ros_stack.md) the node
 
 1. integrates the DMP, solves the IK and checks reachability and the safety envelope
    (:func:`drdmp_core.tasks.plan_rollout`) on the continuous motion a JointTrajectoryController
@@ -44,16 +45,18 @@ from types import SimpleNamespace
 
 import numpy as np
 from builtin_interfaces.msg import Duration
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg
+from drdmp_interfaces.msg import RolloutResult as ResultMsg
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
 from sensor_msgs.msg import JointState
-from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from drdmp_core import RolloutResult, duration_ns, parse_request
+from drdmp_core import RolloutResult, duration_ns
 from drdmp_core.tasks import ClothFoldTask, ClothTaskConfig, plan_rollout
 from drdmp_ros._msgs import joint_trajectory, ns_to_stamp, stamp_to_ns
 from drdmp_ros._qos import LATCHED, RELIABLE, STATE
+from drdmp_ros._wire import msg_to_request, result_to_msg
 from drdmp_ros.nodes._limits import declare_execution
 from drdmp_ros.nodes._params import param_reader
 from drdmp_ros.nodes._run import guarded, spin_node
@@ -102,11 +105,11 @@ class Executor(Node):
         self.errors = 0
         self.executed = 0
 
-        self.pub_result = self.create_publisher(String, self.result_topic, RELIABLE)
+        self.pub_result = self.create_publisher(ResultMsg, self.result_topic, RELIABLE)
         self.pub_exec = self.create_publisher(JointTrajectory, executed, RELIABLE)
         self.pub_arm = {arm: self.create_publisher(JointTrajectory, topic_fmt.format(arm=arm), 10)
                         for arm, _ in self.arms}
-        self.create_subscription(String, self.request_topic, guarded(self)(self.on_request),
+        self.create_subscription(RequestMsg, self.request_topic, guarded(self)(self.on_request),
                                  LATCHED)
         self.create_subscription(JointState, js_topic, guarded(self)(self.on_joint_state), STATE)
         self.create_timer(0.05, guarded(self)(self.tick),
@@ -116,9 +119,9 @@ class Executor(Node):
             f"{self.envelope['mode']}, acceleration limits {self.limits.acceleration.tolist()}")
 
     # ------------------------------------------------------------------ inputs
-    def on_request(self, msg: String) -> None:
-        try:
-            req = parse_request(msg.data)
+    def on_request(self, msg) -> None:
+        try:  # a drdmp_interfaces/msg/RolloutRequest
+            req = msg_to_request(msg)
         except ValueError as exc:
             self.rejected += 1
             self.get_logger().warning(f"rejected rollout request: {exc}")
@@ -126,7 +129,7 @@ class Executor(Node):
         rid, key = req.rollout_id, (req.session, req.sha256)  # what was asked, by whom
         if key in self.cache:
             self.get_logger().info(f"{rid}: already executed, sending its result again")
-            self.pub_result.publish(String(data=self.cache[key].to_json()))
+            self.pub_result.publish(result_to_msg(self.cache[key]))
         elif (self.active is None or self.active["key"] != key) and \
                 all(k != key for k, _ in self.queue):
             self.queue.append((key, req))
@@ -254,7 +257,7 @@ class Executor(Node):
             self.get_logger().info(text)
         else:
             self.get_logger().warning(text)
-        self.pub_result.publish(String(data=result.to_json()))
+        self.pub_result.publish(result_to_msg(result))
 
     def _executed(self, a) -> JointTrajectory:
         msg = JointTrajectory()

@@ -24,8 +24,11 @@ Services (std_srvs/Trigger): ``~/start``, ``~/pause`` (the rollout in flight com
 also written after every rollout) and ``~/load`` (re-open the session in ``checkpoint_dir``,
 only while paused).
 
-Topics: ``~/rollout_request``, ``~/score_request`` (JSON, docs/ros_stack.md); ``~/progress``
-(JSON after every rollout); ``~/policy_mean`` and ``~/omega`` (std_msgs/Float64MultiArray,
+Topics: ``~/rollout_request`` (drdmp_interfaces/msg/RolloutRequest, latched),
+``~/score_request`` (drdmp_interfaces/msg/ScoreRequest); it listens to ``result_topic``
+(drdmp_interfaces/msg/RolloutResult) and ``reward_topic`` (drdmp_interfaces/msg/RewardTerms)
+(docs/ros_stack.md; conversions: :mod:`drdmp_ros._wire`); ``~/progress`` (JSON in
+std_msgs/String after every rollout); ``~/policy_mean`` and ``~/omega`` (std_msgs/Float64MultiArray,
 latched, at start and after every update).
 
 The method's settings are ROS parameters, a :class:`drdmp_core.LearnerSettings` validated
@@ -35,7 +38,8 @@ change nor on resume (the checkpoint keeps them: a node started with others on i
 the reason), ``eta`` and ``epsilon`` can (they apply from the next update).
 
 Every result and every set of reward terms is validated when it arrives
-(:func:`drdmp_core.parse_result`, :func:`drdmp_core.parse_reward_terms`): a malformed one is
+(:func:`drdmp_ros._wire.msg_to_result`, :func:`drdmp_ros._wire.msg_to_reward_terms`): a
+malformed one is
 logged with its reason, counted in ``unexpected`` and ignored, and the rollout is asked for
 again after ``retry_period``. So is an answer that does not answer the request in flight
 (:func:`drdmp_core.answer_mismatch`): every request carries the session's id
@@ -48,12 +52,15 @@ from __future__ import annotations
 
 import collections
 import dataclasses
-import hashlib
 import json
 import sys
 import time
 
 import numpy as np
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg
+from drdmp_interfaces.msg import RolloutResult as ResultMsg
+from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
 from rcl_interfaces.msg import SetParametersResult
 from rclpy.clock import Clock, ClockType
 from rclpy.node import Node
@@ -68,8 +75,6 @@ from drdmp_core import (
     ScoreRequest,
     answer_mismatch,
     dumps,
-    parse_result,
-    parse_reward_terms,
     task_dims,
 )
 from drdmp_core.tasks import (
@@ -82,6 +87,13 @@ from drdmp_core.tasks import (
 )
 from drdmp_ros._msgs import array_to_multiarray, json_message
 from drdmp_ros._qos import LATCHED, RELIABLE
+from drdmp_ros._wire import (
+    msg_to_result,
+    msg_to_reward_terms,
+    request_to_msg,
+    score_request_to_msg,
+)
+from drdmp_ros.bag import message_sha256
 from drdmp_ros.nodes._limits import declare_execution
 from drdmp_ros.nodes._params import param_reader
 from drdmp_ros.nodes._run import guarded, spin_node
@@ -150,14 +162,16 @@ class LearnerNode(Node):
         self.stage = "idle"
         self.flight = None  # the rollout in flight: id, result, timestamps
 
-        self.pub_request = self.create_publisher(String, "~/rollout_request", LATCHED)
-        self.pub_score = self.create_publisher(String, "~/score_request", RELIABLE)
+        self.pub_request = self.create_publisher(RequestMsg, "~/rollout_request", LATCHED)
+        self.pub_score = self.create_publisher(ScoreRequestMsg, "~/score_request", RELIABLE)
         self.pub_progress = self.create_publisher(String, "~/progress", RELIABLE)
         self.pub_mean = self.create_publisher(Float64MultiArray, "~/policy_mean", LATCHED)
         self.pub_omega = self.create_publisher(Float64MultiArray, "~/omega", LATCHED)
         self.pub_settings = self.create_publisher(String, "~/settings", LATCHED)
-        self.create_subscription(String, result_topic, guarded(self)(self.on_result), RELIABLE)
-        self.create_subscription(String, reward_topic, guarded(self)(self.on_reward), RELIABLE)
+        self.create_subscription(ResultMsg, result_topic, guarded(self)(self.on_result),
+                                 RELIABLE)
+        self.create_subscription(RewardTermsMsg, reward_topic, guarded(self)(self.on_reward),
+                                 RELIABLE)
         for name, cb in (("start", self.srv_start), ("pause", self.srv_pause),
                          ("run_epoch", self.srv_run_epoch), ("save", self.srv_save),
                          ("load", self.srv_load)):
@@ -297,7 +311,7 @@ class LearnerNode(Node):
         if self.stage == "request" and now - f["sent"] > self.retry:
             if f["sent"]:
                 self.get_logger().warning(f"{f['req'].rollout_id}: no result yet, re-sending")
-            self.pub_request.publish(String(data=f["req"].to_json()))
+            self.pub_request.publish(request_to_msg(f["req"]))
             f["sent"] = now
         elif self.stage == "score" and now - f["sent"] > self.retry:
             self._ask_score(f)
@@ -311,7 +325,7 @@ class LearnerNode(Node):
         req = ScoreRequest(rollout_id=f["req"].rollout_id, after_ns=self._score_after(f),
                            session=f["req"].session)
         f["score_req"] = req  # what the reward terms must name
-        self.pub_score.publish(String(data=req.to_json()))
+        self.pub_score.publish(score_request_to_msg(req, f["req"].attempt))
         f["sent"] = time.monotonic()
 
     def _check_id(self, rid: str, what: str, stage: str) -> bool:
@@ -328,9 +342,9 @@ class LearnerNode(Node):
             return False
         return True
 
-    def on_result(self, msg: String) -> None:
+    def on_result(self, msg: ResultMsg) -> None:
         try:  # validated on arrival: a malformed result is refused, the request re-sent later
-            res = parse_result(msg.data, n_steps=self.session.learner.dmp.n_steps)
+            res = msg_to_result(msg, n_steps=self.session.learner.dmp.n_steps)
         except ValueError as exc:
             self.unexpected += 1
             self.get_logger().warning(f"ignored rollout result: {exc}")
@@ -374,9 +388,9 @@ class LearnerNode(Node):
             self.stage = "scene" if self.wait_scene else "request"
             f["sent"] = time.monotonic()
 
-    def on_reward(self, msg: String) -> None:
+    def on_reward(self, msg: RewardTermsMsg) -> None:
         try:  # validated on arrival: malformed terms are refused, the score asked again later
-            terms = parse_reward_terms(msg.data)
+            terms = msg_to_reward_terms(msg)
         except ValueError as exc:
             self.unexpected += 1
             self.get_logger().warning(f"ignored reward terms: {exc}")
@@ -453,7 +467,10 @@ class LearnerNode(Node):
     # request and its outcome durably, when ``wait_for_recorder`` (config/stack.yaml): the
     # outcome is published on ~/rollout_outcome, and both are re-sent every retry_period until
     # /recorder/written has acknowledged their sha256 (a request lost while the recorder was
-    # stalled could not be repaired once the next one replaced it in the latched topic);
+    # stalled could not be repaired once the next one replaced it in the latched topic). An
+    # acknowledgement names drdmp_ros.bag.message_sha256 of the message the recorder received
+    # (a digest of its fields, for any type; not of its CDR bytes, whose padding is not
+    # deterministic), which the learner computes of what it publishes;
     # (2) the checkpoint was written: a failed write (a full disk) is logged in one line and
     # retried every retry_period, the checkpoint on disk staying the last consistent one
     # (LearningSession writes atomically), until there is space again.
@@ -470,13 +487,14 @@ class LearnerNode(Node):
         self.committed = None  # what session.record returned for the rollout just recorded
 
     @staticmethod
-    def _sha256(text: str) -> str:
-        return hashlib.sha256(text.encode("utf-8")).hexdigest()
+    def _sha256(msg) -> str:
+        """What the recorder acknowledges of a message (:func:`drdmp_ros.bag.message_sha256`)."""
+        return message_sha256(msg)
 
     def _outcome_text(self, rid: str, r_t, info: dict) -> str:
         req = self.flight["req"]
         return dumps({"rollout_id": rid, "attempt": req.attempt, "epoch": req.epoch,
-                      "index": req.index, "request_sha256": self._sha256(req.to_json()),
+                      "index": req.index, "request_sha256": req.sha256,
                       "r_t": np.asarray(r_t, float), "info": info})
 
     def _commit(self, rid: str, r_t, info: dict) -> bool:
@@ -486,8 +504,9 @@ class LearnerNode(Node):
         if self.wait_recorder:
             text = self._outcome_text(rid, r_t, info)
             if self.ack_wait is None or self.ack_wait["text"] != text:
-                request = self.flight["req"].to_json()
-                self.ack_wait = {"text": text, "sha256": self._sha256(text), "acked": False,
+                request = request_to_msg(self.flight["req"])
+                self.ack_wait = {"text": text, "sha256": self._sha256(String(data=text)),
+                                 "acked": False,
                                  "request": request, "request_sha256": self._sha256(request),
                                  "r_t": r_t, "info": info, "sent": 0.0, "since": time.monotonic()}
             w = self.ack_wait
@@ -530,7 +549,7 @@ class LearnerNode(Node):
                 f"for {time.monotonic() - w['since']:.0f} s (stalled, dead or restarting); "
                 f"the rollout does not count until it has; sending again")
             if w["request_sha256"] not in self.acked:  # (the executor answers from its cache)
-                self.pub_request.publish(String(data=w["request"]))
+                self.pub_request.publish(w["request"])
         if w["sha256"] not in self.acked:
             self.pub_outcome.publish(String(data=w["text"]))
         w["sent"] = time.monotonic()

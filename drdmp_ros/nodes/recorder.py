@@ -21,13 +21,15 @@ kill; ``drdmp bag reindex DIR`` then finishes it (see docs/bags.md).
 
 Integrity (issue 14):
 
-- **Acknowledgements.** Each message on one of ``ack_topics`` (std_msgs/String) is written,
-  its chunk closed and handed to the operating system (fsync'ed with ``fsync``), then
+- **Acknowledgements.** Each message on one of ``ack_topics`` (any type) is written, its
+  chunk closed and handed to the operating system (fsync'ed with ``fsync``), then
   acknowledged on ``~/written`` (std_msgs/String, JSON ``{"topic", "sha256", "file",
-  "messages"}``; sha256 of the message's text). Everything received before it is in the same
-  or an earlier chunk, so it is durable too. The learner waits for the acknowledgement of a
-  rollout's outcome before the rollout counts (``wait_for_recorder``): it cannot outrun a
-  stalled or dead recorder.
+  "messages"}``; ``sha256``: :func:`drdmp_ros.bag.message_sha256` of the message as
+  received, a digest of its fields that the publisher computes of what it published, not of
+  the CDR bytes, whose padding is not deterministic: see :mod:`drdmp_ros.bag._digest`).
+  Everything received before it is in the same or an earlier chunk, so it is durable too.
+  The learner waits for the acknowledgement of a rollout's request and outcome before the
+  rollout counts (``wait_for_recorder``): it cannot outrun a stalled or dead recorder.
 - **Append.** With ``append``, an existing bag gets a new file (``<name>_<n>.mcap``) instead of
   a refusal; unfinished files of a killed predecessor are finished first (as ``drdmp bag
   reindex`` does), a file another recorder still writes is refused.
@@ -49,7 +51,6 @@ none), ``append`` (bool, false).
 from __future__ import annotations
 
 import argparse
-import hashlib
 import json
 import signal
 import sys
@@ -63,7 +64,7 @@ from rclpy.parameter import Parameter
 from rclpy.qos import QoSProfile, ReliabilityPolicy
 from std_msgs.msg import String
 
-from drdmp_ros.bag import message_class
+from drdmp_ros.bag import message_class, message_sha256
 from drdmp_ros.bag._options import RECORD_OPTIONS, add_record_options, node_main
 from drdmp_ros.bag._qos import (
     qos_to_dict,
@@ -79,7 +80,6 @@ from drdmp_ros.nodes._params import param_reader
 from drdmp_ros.nodes._run import ros_process
 
 NODE_NAME = "drdmp_recorder"
-ACK_TYPE = "std_msgs/msg/String"
 # messages held while the simulated clock is unknown (beyond: later ones are dropped, counted)
 MAX_EARLY = 10000
 
@@ -147,6 +147,7 @@ class Recorder(Node):
         self.pub_ack = self.create_publisher(
             String, "~/written", QoSProfile(depth=100, reliability=ReliabilityPolicy.RELIABLE))
         self._subs = {}
+        self._classes = {}  # topic -> message class (the acknowledged topics' digests)
         # steady time: with use_sim_time a ROS-time timer would not fire before the first /clock
         self._timer = self.create_timer(0.1, self._discover,
                                         clock=Clock(clock_type=ClockType.STEADY_TIME))
@@ -196,10 +197,7 @@ class Recorder(Node):
                 self.failed[name] = f"type {type_name} is not installed"
                 self.get_logger().error(f"cannot record {name}: type {type_name} not installed")
                 continue
-            if name in self.ack_topics and type_name != ACK_TYPE:
-                self.ack_topics.discard(name)
-                self.get_logger().error(f"cannot acknowledge {name}: its type {type_name} is "
-                                        f"not {ACK_TYPE}; recording it without acknowledgements")
+            self._classes[name] = cls
             offers = [qos_to_dict(i.qos_profile) for i in infos]
             self.writer.add_topic(name, type_name, offers, type_hash=_topic_hash(infos) or None)
             qos = to_rclpy_qos(subscription_qos_for_offers(offers, self.qos_depth))
@@ -253,11 +251,17 @@ class Recorder(Node):
             return
         self.counts[name] += 1
         self.total += 1
-        if name in self.ack_topics:
+        if name in self.ack_topics:  # a digest of the content, for any type
             from rclpy.serialization import deserialize_message
 
-            text = deserialize_message(data, String).data
-            self.to_ack.append((name, hashlib.sha256(text.encode("utf-8")).hexdigest()))
+            try:
+                digest = message_sha256(deserialize_message(data, self._classes[name]))
+            except Exception as exc:
+                # acknowledged to nobody: its publisher cannot have computed its digest)
+                self.get_logger().warning(f"{name}: not acknowledged, the sample does not "
+                                          f"deserialize ({type(exc).__name__})")
+                return
+            self.to_ack.append((name, digest))
 
     def _disk_error(self, exc: OSError) -> None:
         self.error = (f"writing {self.writer.file_path} failed ({exc.strerror or exc}, errno "

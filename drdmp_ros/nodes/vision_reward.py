@@ -5,7 +5,8 @@ bgra8 (Azure Kinect), rgba8) and depth (32FC1 m, 16UC1 mm) images are paired by 
 ``sync_slop`` s, the last ``buffer_size`` pairs kept); other encodings are refused with the
 reason. A request on ``learner/score_request`` takes the first pair stamped at or after
 ``after + settle_delay``, waiting for it and a CameraInfo up to ``request_timeout`` s, and is
-answered on ``~/reward`` (docs/ros_stack.md) with drdmp_core's vision_reward, after the
+answered on ``~/reward`` (drdmp_interfaces/msg/ScoreRequest in, RewardTerms out;
+docs/ros_stack.md) with drdmp_core's vision_reward, after the
 pair was undistorted with the CameraInfo's distortion (``plumb_bob`` or ``rational_polynomial``,
 :class:`drdmp_ros._images.CameraModel`) onto the same K, the ideal pinhole camera the reward
 projects with; a CameraInfo with another model and non-zero coefficients is refused with the
@@ -48,22 +49,23 @@ import time
 import warnings
 from collections import OrderedDict
 
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
+from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
 from sensor_msgs.msg import CameraInfo, Image
-from std_msgs.msg import String
 
 from drdmp_core import (
     RewardTerms,
     depth_from_16uc1,
     load_vision_params,
-    parse_score_request,
     vision_reward,
 )
 from drdmp_ros import _images as im
 from drdmp_ros._msgs import stamp_to_ns
 from drdmp_ros._qos import RELIABLE, image_qos
+from drdmp_ros._wire import msg_to_score_request, reward_terms_to_msg
 from drdmp_ros.nodes._params import param_reader
 from drdmp_ros.nodes._run import guarded, spin_node
 
@@ -115,20 +117,21 @@ class VisionRewardNode(Node):
         self.camera: im.CameraModel | None = None  # K, distortion, size of the last CameraInfo
         self.unpaired = {"colour": [], "depth": []}  # [(stamp_ns, array)]
         self.pairs: list = []  # sorted by stamp: (stamp_ns, rgb (H, W, 3), depth_m (H, W))
-        # (session, request sha256) -> (request, from_ns, deadline)
+        # (session, request sha256) -> (request, from_ns, deadline, attempt)
         self.pending: OrderedDict[tuple[str, str], tuple] = OrderedDict()
-        self.cache: OrderedDict[tuple[str, str], str] = OrderedDict()
+        self.cache: OrderedDict[tuple[str, str], RewardTermsMsg] = OrderedDict()
         self.scores: OrderedDict[int, object] = OrderedDict()  # pair stamp -> its reward
         self.dropped = 0
         self._dropped_told = (0.0, 0)  # (when, how many) the last flood warning
-        self.pub = self.create_publisher(String, REWARD_TOPIC, RELIABLE)
+        self.pub = self.create_publisher(RewardTermsMsg, REWARD_TOPIC, RELIABLE)
         self.errors = 0
         g = self._guard
         for kind, topic in (("colour", color), ("depth", depth)):
             cb = g(lambda m, kind=kind: self._on_image(kind, m), kind)
             self.create_subscription(Image, topic, cb, qos)
         self.create_subscription(CameraInfo, info, g(self._on_info, "CameraInfo"), qos)
-        self.create_subscription(String, REQUEST_TOPIC, g(self._on_request, "request"), RELIABLE)
+        self.create_subscription(ScoreRequestMsg, REQUEST_TOPIC, g(self._on_request, "request"),
+                                 RELIABLE)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
         self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
         # ROS time going back (a restarted simulator starts its clock anew): the buffered images
@@ -247,27 +250,28 @@ class VisionRewardNode(Node):
         self.pairs = [p for p in self.pairs if self._fits_info(p)]
         self._serve()
 
-    def _on_request(self, msg: String) -> None:
+    def _on_request(self, msg: ScoreRequestMsg) -> None:
         try:
-            req = parse_score_request(msg.data)
+            req = msg_to_score_request(msg)
         except ValueError as exc:
-            self._reject(f"score request {msg.data[:200]!r}: {exc}")
+            self._reject(f"score request for {msg.rollout_id[:80]!r}: {exc}")
             return
         key = (req.session, req.sha256)  # what was asked, by whom
         if key in self.cache:
             self.get_logger().info(f"re-publishing the cached result of {req.rollout_id}")
-            self.pub.publish(String(data=self.cache[key]))
+            self.pub.publish(self.cache[key])
             return
         if key in self.pending:
             return
         # the same rollout executed again (another 'after'): the latest request wins
-        for k, (other, _, _) in list(self.pending.items()):
+        for k, (other, *_) in list(self.pending.items()):
             if (other.session, other.rollout_id) == (req.session, req.rollout_id):
                 del self.pending[k]
         while len(self.pending) >= self.max_pending:  # the oldest go: a flood holds a request
-            _, (oldest, _, _) = self.pending.popitem(last=False)  # only while it lasts
+            _, (oldest, *_) = self.pending.popitem(last=False)  # only while it lasts
             self._drop(oldest)
-        self.pending[key] = (req, req.after_ns + self.settle_ns, time.monotonic() + self.timeout)
+        self.pending[key] = (req, req.after_ns + self.settle_ns, time.monotonic() + self.timeout,
+                             int(msg.attempt))
         self._serve()
 
     def _drop(self, req) -> None:
@@ -297,31 +301,32 @@ class VisionRewardNode(Node):
         """Answer every pending request that has its image pair (or has timed out)."""
         if self.pending and self.pairs and self._ahead(self.pairs[-1][0]) is not None:
             self._prune()
-        for key, (req, t, deadline) in list(self.pending.items()):
+        for key, (req, t, deadline, attempt) in list(self.pending.items()):
             i = bisect.bisect_left(self.pairs, t, key=lambda p: p[0])
             if self.K is not None and i < len(self.pairs) and \
                     self.pairs[i][0] - t <= self.delay_ns:
                 del self.pending[key]
-                self._score(req, key, self.pairs[i])
+                self._score(req, key, self.pairs[i], attempt)
             elif time.monotonic() > deadline:
                 del self.pending[key]
                 why = "no CameraInfo" if self.K is None else "no image pair"
                 after = req.after_ns
-                self._time_out(req, key, f"{why} after {after // 10**9}.{after % 10**9:09d} s + "
+                self._time_out(req, key, attempt,
+                               f"{why} after {after // 10**9}.{after % 10**9:09d} s + "
                                f"settle_delay {self.settle_ns / 1e9} s (within max_image_delay "
                                f"{self.delay_ns / 1e9:g} s) within request_timeout "
                                f"{self.timeout} s")
 
-    def _time_out(self, req, key, why: str) -> None:
+    def _time_out(self, req, key, attempt: int, why: str) -> None:
         """Answer the request with ``status: "timeout"`` (its ``after`` echoed)."""
         self.get_logger().warning(f"{req.rollout_id}: {why}")
         nan = math.nan
         self._publish(RewardTerms(rollout_id=req.rollout_id, status="timeout", R_color=nan,
                                   R_depth=nan, a=nan, b=nan, ratio=nan, valid=False,
                                   message=why, after_ns=req.after_ns, session=key[0],
-                                  request_sha256=key[1]))
+                                  request_sha256=key[1]), attempt)
 
-    def _score(self, req, key, pair) -> None:
+    def _score(self, req, key, pair, attempt: int) -> None:
         t, rgb, dep = pair
         rid = req.rollout_id
         t0 = time.perf_counter()
@@ -341,18 +346,19 @@ class VisionRewardNode(Node):
                             R_depth=r.R_depth, a=r.a, b=r.b, ratio=r.ratio, valid=r.valid,
                             message=r.message, image_ns=t, session=key[0],
                             request_sha256=key[1])
-        self.cache[key] = self._publish(terms)
+        self.cache[key] = self._publish(terms, attempt)
         while len(self.cache) > CACHE_SIZE:
             self.cache.popitem(last=False)
         self.get_logger().info(f"scored {rid}: R_color={r.R_color:.6g} R_depth={r.R_depth:.6g} "
                                f"a={r.a:.4g} b={r.b:.4g} valid={r.valid} (image {t} ns, "
                                f"{ms:.1f} ms)")
 
-    def _publish(self, terms: RewardTerms) -> str:
-        """Publish the reward terms; return their JSON."""
-        data = terms.to_json()
-        self.pub.publish(String(data=data))
-        return data
+    def _publish(self, terms: RewardTerms, attempt: int) -> RewardTermsMsg:
+        """Publish the reward terms (``attempt``: the score request's, echoed); return the
+        message."""
+        msg = reward_terms_to_msg(terms, attempt)
+        self.pub.publish(msg)
+        return msg
 
 
 def main(args: list[str] | None = None) -> int:

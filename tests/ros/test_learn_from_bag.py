@@ -13,10 +13,12 @@ expected result is that session's own policy.
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import subprocess
 import sys
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -30,6 +32,7 @@ from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 from drdmp_core import LearnerSettings, LearningSession, dumps  # noqa: E402
 from drdmp_core.tasks import ClothFoldTask  # noqa: E402
 from drdmp_ros._offline import learn_from_bag  # noqa: E402
+from drdmp_ros._wire import request_to_msg  # noqa: E402
 from drdmp_ros.bag import BagWriter  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -46,7 +49,10 @@ def sha(text: str) -> str:
 class SessionBag:
     """A recorded session: what the stack's recorder writes of the learner's topics."""
 
-    def __init__(self, path, *, outcomes: bool = True, forge=None):
+    def __init__(self, path, *, outcomes: bool = True, forge=None, typed: bool = False):
+        """``typed``: the requests as drdmp_interfaces/msg/RolloutRequest (what the learner
+        publishes since issue 15), else as JSON in std_msgs/String (bags of earlier
+        versions)."""
         self.path = path
         self.session = LearningSession(SETTINGS.make_learner(ClothFoldTask()), None)
         self.t = 10**18
@@ -59,7 +65,11 @@ class SessionBag:
                 r_t = -rng.uniform(0.0, 0.01, req.dmp.n_steps)
                 if forge is not None:
                     forge(self, req, r_t)
-                self.put("/learner/rollout_request", req.to_json())
+                if typed:
+                    self.bag.write("/learner/rollout_request", request_to_msg(req), self.t)
+                    self.t += 10**6
+                else:
+                    self.put("/learner/rollout_request", req.to_json())
                 if outcomes:
                     self.put("/learner/rollout_outcome", self.outcome(req, r_t))
                 update = self.session.record(req.rollout_id, r_t)
@@ -192,3 +202,57 @@ def test_a_damaged_chunk_is_skipped_and_named(tmp_path):
     check_replay(out, rec.session, updates=1)
     (damaged,) = out["bag_report"]["damaged_chunks"]
     assert damaged["offset"] == offset and damaged["messages"] > 0
+
+
+# ---------------------------------------------------------------------------- issue 15
+FIXTURE = Path(__file__).resolve().parents[1] / "data" / "json_session_bag"
+
+
+def test_a_bag_of_typed_requests_replays_exactly_and_a_forged_one_is_ignored(tmp_path):
+    rec = SessionBag(tmp_path / "bag", typed=True)
+    out = learn_from_bag(tmp_path / "bag")
+    check_replay(out, rec.session)
+    assert out["bag_report"] == {"skipped_messages": [], "rollouts": [], "damaged_chunks": []}
+
+    def forge(rec: SessionBag, req, r_t) -> None:  # a typed forged request under the same id
+        if req.rollout_id == "e0000-k01":
+            msg = request_to_msg(dataclasses.replace(req, params=req.params + 0.5))
+            rec.bag.write("/learner/rollout_request", msg, rec.t)
+            bad = request_to_msg(req)
+            bad.f_shape = [1, 1]  # and one that does not convert
+            rec.bag.write("/learner/rollout_request", bad, rec.t + 1)
+            rec.t += 10**6
+
+    rec = SessionBag(tmp_path / "forged", typed=True, forge=forge)
+    out = learn_from_bag(tmp_path / "forged")
+    check_replay(out, rec.session)
+    assert out["bag_report"]["rollouts"] == [
+        "rollout e0000-k01: 1 other request with this id and other content ignored (not the "
+        "one the learner's outcome names)"]
+    (skipped,) = out["bag_report"]["skipped_messages"]
+    assert (skipped["topic"], skipped["reason"], skipped["count"]) == (
+        "/learner/rollout_request", "invalid request", 1)
+    assert skipped["example"].startswith("request.f_shape: expected (Nt, d) = (100, 12)")
+
+
+def test_the_json_bag_of_the_previous_version_still_replays_its_updates():
+    """tests/data/json_session_bag (tests/data/README.md): recorded by the stack before the
+    nodes sent typed messages. Its two updates are reproduced exactly: the policy means and
+    the update returns the learner recorded in it."""
+    from drdmp_ros.bag import BagReader
+
+    recorded = {}
+    with BagReader(FIXTURE) as bag:
+        types = {name: t.type for name, t in bag.topics().items()}
+        for m in bag.messages(["/learner/progress"]):
+            prog = json.loads(m.msg.data)
+            if "update_info" in prog:
+                recorded[prog["update_info"]["update"]] = prog["update_info"]["reward_mean"]
+    assert types["/learner/rollout_request"] == types["/executor/rollout_result"] == \
+        "std_msgs/msg/String"
+    assert sorted(recorded) == [1, 2]
+    out = learn_from_bag(FIXTURE)
+    assert out["mode"] == "replay" and out["updates"] == 2
+    assert out["policy_max_abs_diff"] == [0.0, 0.0]
+    assert [c["reward_mean"] for c in out["curve"][:2]] == [recorded[1], recorded[2]]
+    assert out["bag_report"] == {"skipped_messages": [], "rollouts": [], "damaged_chunks": []}

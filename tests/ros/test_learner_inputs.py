@@ -1,28 +1,36 @@
 """The learner node as a separate process over real DDS, with this test playing the executor
 and the vision node: malformed results and reward terms are refused when they arrive (one
 logged reason each) and the rollout is asked for again, instead of livelocking the learner
-(issue 14); a checkpoint is not resumed with other session-defining settings."""
+(issue 14); a checkpoint is not resumed with other session-defining settings. The topics carry
+drdmp_interfaces messages (issue 15): the malformed answers are typed messages with values the
+records refuse (NaN, a wrong length, a time scale below 1, a negative term, an unknown
+status)."""
 
 from __future__ import annotations
 
 import json
+import math
 import re
 import subprocess
 
 import numpy as np
 import pytest
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg
+from drdmp_interfaces.msg import RolloutResult as ResultMsg
+from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
 from ros_client import DEADLINE, RosClient
 from stack_processes import NodeProcess
 from std_msgs.msg import String
 
-from drdmp_core import (
-    RewardTerms,
-    RolloutResult,
-    dumps,
-    parse_request,
-    parse_score_request,
-)
+from drdmp_core import RewardTerms, RolloutResult
 from drdmp_ros._qos import LATCHED, RELIABLE
+from drdmp_ros._wire import (
+    msg_to_request,
+    msg_to_score_request,
+    result_to_msg,
+    reward_terms_to_msg,
+)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -37,21 +45,32 @@ class FakeStack(RosClient):
 
     def setup(self, n):
         self.requests, self.score_requests, self.progress = [], [], []
-        n.create_subscription(String, "/learner/rollout_request",
-                              lambda m: self.requests.append(parse_request(m.data)), LATCHED)
-        n.create_subscription(String, "/learner/score_request",
-                              lambda m: self.score_requests.append(parse_score_request(m.data)),
+        self.score_attempts = []  # the attempt each score request names
+        n.create_subscription(RequestMsg, "/learner/rollout_request",
+                              lambda m: self.requests.append(msg_to_request(m)), LATCHED)
+        n.create_subscription(ScoreRequestMsg, "/learner/score_request", self._on_score,
                               RELIABLE)
         n.create_subscription(String, "/learner/progress",
                               lambda m: self.progress.append(m.data), RELIABLE)
-        self.result = n.create_publisher(String, "/executor/rollout_result", RELIABLE)
-        self.reward = n.create_publisher(String, "/vision_reward/reward", RELIABLE)
+        self.result = n.create_publisher(ResultMsg, "/executor/rollout_result", RELIABLE)
+        self.reward = n.create_publisher(RewardTermsMsg, "/vision_reward/reward", RELIABLE)
+
+    def _on_score(self, m) -> None:
+        self.score_requests.append(msg_to_score_request(m))
+        self.score_attempts.append(int(m.attempt))
 
     def asked(self, rid: str) -> int:
         return sum(r.rollout_id == rid for r in self.requests)
 
     def scores_asked(self, rid: str) -> int:
         return sum(r.rollout_id == rid for r in self.score_requests)
+
+
+def forged(msg, **fields):
+    """``msg`` with ``fields`` set to other values (what a faulty or hostile node sends)."""
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
 
 
 def _learner(tmp_path, **params) -> NodeProcess:
@@ -73,41 +92,43 @@ def test_malformed_answers_are_refused_on_arrival_and_the_rollout_is_retried(tmp
                              dt=4.0 / 99, total_ns=4 * 10**9, ik_residual=1e-8,
                              start_ns=3 * 10**9, end_ns=7 * 10**9, joint_states=NT,
                              final_error=1e-3, session=fake.requests[-1].session,
-                             request_sha256=fake.requests[-1].sha256).to_dict()
+                             request_sha256=fake.requests[-1].sha256)
         bad_results = [
-            ({**good, "acc_t": ["0.001"] * NT}, "result.acc_t: expected numbers, got str"),
-            ({**good, "acc_t": [None] * NT}, "result.acc_t: expected finite values"),
-            ({**good, "acc_t": [0.001] * (NT - 1)}, "result.acc_t: expected shape (Nt,) = (100,)"),
-            ({**good, "time_scale": "1"}, "result.time_scale: expected a finite number >= 1"),
+            ({"acc_t": [math.nan] * NT}, "result.acc_t: expected finite values"),
+            ({"acc_t": [-1e-3] * NT}, "result.acc_t: expected values >= 0"),
+            ({"acc_t": [0.001] * (NT - 1)}, "result.acc_t: expected shape (Nt,) = (100,)"),
+            ({"time_scale": 0.5}, "result.time_scale: expected a finite number >= 1"),
+            ({"request_digest": "not hex"}, "result.request_sha256: expected 64 lowercase hex"),
         ]
-        for i, (obj, reason) in enumerate(bad_results):
+        for i, (fields, reason) in enumerate(bad_results):
             sent = fake.asked(RID)
-            fake.result.publish(String(data=dumps(obj)))
+            fake.result.publish(forged(result_to_msg(good), **fields))
             learner.wait_for(re.escape(f"ignored rollout result: {reason}"), timeout=DEADLINE)
             # nothing was taken from it: the request is sent again
             fake.spin_until(lambda s=sent: fake.asked(RID) > s, f"request re-sent after {i}",
                             node=learner)
         assert fake.score_requests == [] and fake.progress == []
-        fake.result.publish(String(data=dumps(good)))
+        fake.result.publish(result_to_msg(good))
         fake.spin_until(lambda: fake.scores_asked(RID) >= 1, "the score request", node=learner)
         assert fake.score_requests[0].after_ns == 7 * 10**9  # after the motion's end
         terms = RewardTerms(rollout_id=RID, status="scored", R_color=0.25, R_depth=0.125,
                             a=0.5, b=0.3, ratio=1.2, valid=True, message="",
                             image_ns=8 * 10**9, session=fake.score_requests[-1].session,
-                            request_sha256=fake.score_requests[-1].sha256).to_dict()
+                            request_sha256=fake.score_requests[-1].sha256)
+        assert fake.score_attempts[-1] == fake.requests[-1].attempt == 0
         bad_terms = [
-            ({**terms, "R_color": "0.25"}, "reward.R_color: expected a finite number >= 0"),
-            ({**terms, "R_depth": None}, "reward.R_depth: expected a finite number >= 0"),
-            ({**terms, "valid": "yes"}, "reward.valid: expected true or false"),
+            ({"r_color": -0.25}, "reward.R_color: expected a finite number >= 0"),
+            ({"r_depth": math.nan}, "reward.R_depth: expected a finite number >= 0"),
+            ({"status": "bogus"}, "reward.status: expected one of 'scored', 'timeout'"),
         ]
-        for obj, reason in bad_terms:
+        for fields, reason in bad_terms:
             asked = fake.scores_asked(RID)
-            fake.reward.publish(String(data=dumps(obj)))
+            fake.reward.publish(forged(reward_terms_to_msg(terms), **fields))
             learner.wait_for(re.escape(f"ignored reward terms: {reason}"), timeout=DEADLINE)
             fake.spin_until(lambda a=asked: fake.scores_asked(RID) > a, "score asked again",
                             node=learner)
         assert fake.progress == []
-        fake.reward.publish(String(data=dumps(terms)))
+        fake.reward.publish(reward_terms_to_msg(terms))
         fake.spin_until(lambda: fake.progress, "the recorded rollout", node=learner)
         prog = json.loads(fake.progress[0])
         assert prog["rollout_id"] == RID and prog["received"] == 1

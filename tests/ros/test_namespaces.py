@@ -123,8 +123,9 @@ def test_two_namespaced_stacks_on_one_domain_learn_what_each_learns_alone(tmp_pa
             by_topic.setdefault(m.topic, []).append(m.msg)
         settings = [json.loads(m.data) for m in by_topic[f"/{name}/learner/settings"]]
         assert {s["seed"] for s in settings} == {SEEDS[name]}
-        requests[name] = {m.data for m in by_topic[f"/{name}/learner/rollout_request"]}
-        assert len({json.loads(d)["rollout_id"] for d in requests[name]}) >= K
+        recorded = by_topic[f"/{name}/learner/rollout_request"]  # drdmp_interfaces messages
+        requests[name] = {m.request_digest for m in recorded}
+        assert len({m.rollout_id for m in recorded}) >= K
         # the bag maps back: learn --from-bag reproduces this stack's update exactly
         replay = tmp_path / f"replay-{name}.json"
         out = subprocess.run([str(DRDMP), "learn", "--from-bag", str(run / "bag"), "--out",

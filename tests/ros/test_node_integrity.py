@@ -8,14 +8,16 @@ node its own process over real DDS, the test publishing what a learner or a forg
 - A DMP longer than ``max_duration`` is refused with the reason, by the executor before it
   plans it and by the simulator before it simulates it (before: 3600 s was accepted and kept
   the simulator busy for minutes).
-- Deeply nested JSON is refused in one line as bad input (before: RecursionError, logged as
-  unexpected, with a traceback).
+- A request that does not convert (issue 15: the topic carries drdmp_interfaces/msg/
+  RolloutRequest, so JSON's failure modes, deep nesting among them, cannot reach the node any
+  more; a typed message can still hold an excitation of the wrong shape, a digest that is not
+  its content's, a DMP the core refuses) is refused in one line as bad input, and the
+  executor keeps answering.
 """
 
 from __future__ import annotations
 
 import dataclasses
-import json
 
 import numpy as np
 import pytest
@@ -26,16 +28,16 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
-from std_msgs.msg import String  # noqa: E402
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 
-from drdmp_core import LearningSession, make_requests, parse_request  # noqa: E402
+from drdmp_core import DMP, LearningSession, make_requests  # noqa: E402
 from drdmp_core.tasks import make_cloth_learner  # noqa: E402
 from drdmp_ros._msgs import joint_trajectory  # noqa: E402
+from drdmp_ros._wire import request_to_msg  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
-DEEP = "[" * 100000
 ARMS = _limits.ARMS
 # the sim_backend + executor processes and the client of test_sim_limits (module-scoped here)
 stack, task = _limits.stack, _limits.task
@@ -47,7 +49,7 @@ def _results_for(client, rid):
 
 def _execute(client, req, node, count):
     """Publish ``req``; its ``count``-th result (1-based) for its rollout id."""
-    client.request.publish(String(data=req.to_json()))
+    client.request.publish(request_to_msg(req))
     client.spin_until(lambda: len(_results_for(client, req.rollout_id)) >= count,
                       f"result {count} of {req.rollout_id}", timeout=240, node=node)
     return _results_for(client, req.rollout_id)[count - 1]
@@ -102,9 +104,8 @@ def test_a_forged_request_under_a_later_id_does_not_answer_the_learners_request(
 def test_a_dmp_longer_than_max_duration_is_refused_by_the_executor(stack, base_request):
     client, nodes = stack
     ex = nodes["executor"]
-    doc = json.loads(base_request.to_json())
-    doc["dmp"]["duration"], doc["rollout_id"] = 3600.0, "hour-long"
-    long = parse_request(doc)
+    dmp = DMP.from_dict({**base_request.dmp.to_dict(), "duration": 3600.0})
+    long = dataclasses.replace(base_request, dmp=dmp, rollout_id="hour-long")
     assert long.dmp.duration == 3600.0
     res = _execute(client, long, ex, 1)
     assert res["status"] == "rejected", res
@@ -132,12 +133,35 @@ def test_a_trajectory_longer_than_max_duration_is_refused_by_the_simulator(stack
     assert not sim.count(r"episode \d+: .* over 3600\.000 s"), sim.output[-2000:]
 
 
-def test_deeply_nested_json_is_refused_in_one_line_by_the_executor(stack):
+def _forged(req, **fields) -> RequestMsg:
+    msg = request_to_msg(req)
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
+
+
+def test_a_request_that_does_not_convert_is_refused_in_one_line_by_the_executor(
+        stack, base_request):
     client, nodes = stack
     ex = nodes["executor"]
     assert "unexpected" not in ex.output
-    before = ex.count(r"rejected rollout request: request: not valid JSON \(nested too deeply\)")
-    client.request.publish(String(data=DEEP))
-    ex.wait_for(r"rejected rollout request: request: not valid JSON \(nested too deeply\)",
-                count=before + 1, timeout=DEADLINE)
-    assert "RecursionError" not in ex.output and "unexpected" not in ex.output
+    req = dataclasses.replace(base_request, rollout_id="malformed")
+    nt, d = req.f.shape
+    bad_dmp = request_to_msg(req).dmp
+    bad_dmp.widths = [-1.0] * len(bad_dmp.widths)
+    for msg, reason in [
+        (_forged(req, f_shape=[nt, d + 1]),
+         rf"request.f_shape: expected \(Nt, d\) = \({nt}, {d}\), got \({nt}, {d + 1}\)"),
+        (_forged(req, f=req.f.ravel()[:-1].tolist()), r"request.f: expected .* values"),
+        (_forged(req, request_digest="0" * 64), r"request.request_digest: 000000000000\.\.\. "
+                                               r"is not the sha256 of the request's content"),
+        (_forged(req, dmp=bad_dmp), r"request.dmp: "),
+    ]:
+        before = ex.count(rf"rejected rollout request: {reason}")
+        client.request.publish(msg)
+        ex.wait_for(rf"rejected rollout request: {reason}", count=before + 1, timeout=DEADLINE)
+    assert "malformed: " not in ex.output  # none was planned or answered
+    assert "Traceback" not in ex.output and "unexpected" not in ex.output
+    # and it still executes a good request
+    _reset(client)
+    assert _execute(client, req, ex, 1)["status"] == "done"

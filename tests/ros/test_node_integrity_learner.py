@@ -2,29 +2,30 @@
 the vision node (issue 14): an answer that does not name the request in flight (another
 session's, a forged request's under the same id, a score request with an earlier ``after``,
 or one naming nothing) is refused with the reason and the rollout asked for again; malformed
-results for the awaited id (strings, NaN) and deeply nested JSON are refused when they
-arrive, and the rollout still completes; the session id is kept by a resumed session and new
-for a new one."""
+results for the awaited id (NaN, a stamp out of range) are refused when they arrive, and the
+rollout still completes; the session id is kept by a resumed session and new for a new one.
+The answers are drdmp_interfaces messages (issue 15), forged here with the fields a faulty or
+hostile node would send; JSON's own failure modes (strings for numbers, deep nesting) cannot
+be sent on a typed topic any more."""
 
 from __future__ import annotations
 
 import dataclasses
 import json
+import math
 import re
 
 import numpy as np
 import pytest
 from ros_client import DEADLINE
 from stack_processes import NodeProcess
-from std_msgs.msg import String
 from test_learner_inputs import NT, RID, FakeStack
+from test_learner_inputs import forged as with_fields
 
-from drdmp_core import RewardTerms, RolloutResult, ScoreRequest, dumps
+from drdmp_core import RewardTerms, RolloutResult, ScoreRequest
+from drdmp_ros._wire import result_to_msg, reward_terms_to_msg
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
-
-DEEP = "[" * 100000
-
 
 def _learner(tmp_path, session="session", **params) -> NodeProcess:
     return NodeProcess("learner", {"checkpoint_dir": str(tmp_path / session), "rollouts": 2,
@@ -33,11 +34,11 @@ def _learner(tmp_path, session="session", **params) -> NodeProcess:
                                    **params}, cwd=tmp_path)
 
 
-def _refused_then_asked_again(pub, fake, learner, text, reason, asked):
-    """Publish ``text`` with ``pub``; wait for ``reason`` in the log and for ``asked()`` to
+def _refused_then_asked_again(pub, fake, learner, msg, reason, asked):
+    """Publish ``msg`` with ``pub``; wait for ``reason`` in the log and for ``asked()`` to
     grow (the request, or the score request, sent again)."""
     n, before = learner.count(re.escape(reason)), asked()
-    pub.publish(String(data=text))
+    pub.publish(msg)
     learner.wait_for(re.escape(reason), count=n + 1, timeout=DEADLINE)
     fake.spin_until(lambda: asked() > before, f"asked again after {reason!r}", node=learner)
 
@@ -69,21 +70,21 @@ def test_answers_that_do_not_name_the_request_in_flight_are_refused(tmp_path):
             (dataclasses.replace(good, session="", request_sha256=""),
              f"refused rollout result for {RID}: it answers session '(none)'"),
         ]:
-            _refused_then_asked_again(fake.result, fake, learner, answer.to_json(), reason,
-                                      asked)
-        # malformed results for the awaited id (issue 14: 100 strings, NaN) and deep JSON
-        doc = good.to_dict()
-        for text, reason in [
-            (dumps({**doc, "acc_t": ["x"] * NT}), "result.acc_t: expected numbers, got str"),
-            (dumps(doc).replace('"acc_t":[0.0,', '"acc_t":[NaN,'),
-             "result.acc_t: expected finite values"),
-            (DEEP, "result: not valid JSON (nested too deeply)"),
+            _refused_then_asked_again(fake.result, fake, learner, result_to_msg(answer),
+                                      reason, asked)
+        # malformed results for the awaited id (issue 14: NaN; a stamp out of range)
+        late = result_to_msg(good).end_stamp
+        late.nanosec = 2 * 10**9
+        for msg, reason in [
+            (with_fields(result_to_msg(good), acc_t=[math.nan, *acc[1:].tolist()]),
+             "result.acc_t: expected finite values, got 1 NaN/inf entries"),
+            (with_fields(result_to_msg(good), end_stamp=late),
+             "result.end_stamp.nanosec: expected an integer in [0, 1e9), got 2000000000"),
         ]:
-            assert text != dumps(doc)
-            _refused_then_asked_again(fake.result, fake, learner, text,
+            _refused_then_asked_again(fake.result, fake, learner, msg,
                                       f"ignored rollout result: {reason}", asked)
         assert fake.score_requests == [] and fake.progress == []
-        fake.result.publish(String(data=good.to_json()))
+        fake.result.publish(result_to_msg(good))
         fake.spin_until(lambda: fake.scores_asked(RID) >= 1, "the score request", node=learner)
         score = fake.score_requests[-1]
         assert (score.session, score.after_ns) == (sid, 7 * 10**9)
@@ -98,21 +99,21 @@ def test_answers_that_do_not_name_the_request_in_flight_are_refused(tmp_path):
             (dataclasses.replace(terms, session="", request_sha256=""),
              f"refused reward terms for {RID}: it answers session '(none)'"),
         ]:
-            _refused_then_asked_again(fake.reward, fake, learner, answer.to_json(), reason,
-                                      scores)
-        _refused_then_asked_again(fake.reward, fake, learner, DEEP,
-                                  "ignored reward terms: reward: not valid JSON (nested too "
-                                  "deeply)", scores)
+            _refused_then_asked_again(fake.reward, fake, learner, reward_terms_to_msg(answer),
+                                      reason, scores)
+        _refused_then_asked_again(fake.reward, fake, learner,
+                                  with_fields(reward_terms_to_msg(terms), r_color=math.inf),
+                                  "ignored reward terms: reward.R_color: expected a finite "
+                                  "number >= 0, got inf", scores)
         assert fake.progress == []
-        fake.reward.publish(String(data=terms.to_json()))
+        fake.reward.publish(reward_terms_to_msg(terms))
         fake.spin_until(lambda: fake.progress, "the recorded rollout", node=learner)
         prog = json.loads(fake.progress[0])
         assert prog["rollout_id"] == RID and prog["R_color"] == 0.25
         assert prog["return"] == pytest.approx(-(acc.sum() + 0.375), rel=1e-12)
         fake.spin_until(lambda: fake.asked("e0000-k01") >= 1, "the next rollout", node=learner)
         assert learner.alive() and "Traceback" not in learner.output
-        assert "unexpected RecursionError" not in learner.output
-        assert "unexpected ValueError" not in learner.output
+        assert "unexpected" not in learner.output
     finally:
         fake.close()
         code = learner.stop()

@@ -9,14 +9,15 @@ and the learner's score requests, a flood coming from another process.
   again, and cannot answer later requests (before: every later rollout was scored on it).
 - A 10 s flood of score requests and images from another process does not displace the real
   image pair: the learner's request is scored on it (before: lost, answered by a timeout).
-- Deeply nested JSON is refused in one line.
+- A score request that does not convert (a stamp out of range, a digest that is not its
+  content's) is refused in one line (issue 15: the topic carries drdmp_interfaces/msg/
+  ScoreRequest, so JSON's deep nesting cannot reach the node any more).
 
 ``python tests/ros/test_node_integrity_vision.py flood SECONDS`` is the flood.
 """
 
 from __future__ import annotations
 
-import hashlib
 import json
 import re
 import subprocess
@@ -32,14 +33,17 @@ from drdmp_ros._env import ensure_ros_environment, ros_environment
 
 ensure_ros_environment()
 
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg  # noqa: E402
+from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg  # noqa: E402
 from ros_client import DEADLINE, RosClient  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
 
+from drdmp_core import ScoreRequest  # noqa: E402
 from drdmp_core.sim import PinholeCamera, load_camera_params  # noqa: E402
 from drdmp_ros._images import array_to_image, camera_info_from_K  # noqa: E402
 from drdmp_ros._msgs import ns_to_stamp  # noqa: E402
 from drdmp_ros._qos import CAMERA_INFO, LATCHED, RELIABLE  # noqa: E402
+from drdmp_ros._wire import msg_to_reward_terms, score_request_to_msg  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -72,10 +76,10 @@ class Camera(RosClient):
         self.color = n.create_publisher(Image, COLOR, LATCHED)
         self.depth = n.create_publisher(Image, DEPTH, LATCHED)
         self.info = n.create_publisher(CameraInfo, INFO, CAMERA_INFO)
-        self.request = n.create_publisher(String, REQUEST, RELIABLE)
-        self.rewards = []
-        n.create_subscription(String, REWARD, lambda m: self.rewards.append(json.loads(m.data)),
-                              RELIABLE)
+        self.request = n.create_publisher(ScoreRequestMsg, REQUEST, RELIABLE)
+        self.rewards = []  # each as the record's JSON object (what the node sent before)
+        n.create_subscription(RewardTermsMsg, REWARD, lambda m: self.rewards.append(
+            json.loads(msg_to_reward_terms(m).to_json())), RELIABLE)
         self.K = PinholeCamera(load_camera_params()).K
 
     def publish_pair(self, stamp_ns: int, seed: int = 0) -> None:
@@ -87,14 +91,11 @@ class Camera(RosClient):
                                              when))
 
     def ask(self, rid: str, after_ns: int, session: str = SESSION):
-        """Publish the score request the learner would; its id, JSON text and sha256."""
-        # (by hand, as ScoreRequest(...).to_json() writes it, so that the test also runs
-        # against nodes from before the session existed)
-        text = json.dumps({"rollout_id": rid, "after": _stamp(after_ns), "session": session},
-                          separators=(",", ":"))
-        self.request.publish(String(data=text))
-        return SimpleNamespace(rollout_id=rid, text=text,
-                               sha256=hashlib.sha256(text.encode()).hexdigest())
+        """Publish the score request the learner would; its id, message and sha256."""
+        req = ScoreRequest(rollout_id=rid, after_ns=after_ns, session=session)
+        msg = score_request_to_msg(req)
+        self.request.publish(msg)
+        return SimpleNamespace(rollout_id=rid, msg=msg, sha256=req.sha256)
 
     def answer(self, req, node, count: int = 1, timeout: float = DEADLINE):
         """The ``count``-th reward terms for ``req``'s rollout id."""
@@ -156,10 +157,19 @@ def test_an_earlier_score_request_does_not_answer_the_learners_request(tmp_path,
         # the learner's request again: from the cache, the same answer
         camera.ask(rid, after - 10**6)
         assert camera.answer(mine, node, count=3) == got
-        # deeply nested JSON: one line, as bad input
-        camera.request.publish(String(data="[" * 100000))
-        node.wait_for(re.escape("score_request: not valid JSON (nested too deeply)"),
+        # requests that do not convert: one line each, as bad input
+        bad = score_request_to_msg(ScoreRequest(rollout_id="bad", after_ns=after))
+        bad.after.nanosec = 2 * 10**9
+        camera.request.publish(bad)
+        node.wait_for(re.escape("score request for 'bad': score_request.after.nanosec: "
+                                "expected an integer in [0, 1e9), got 2000000000"),
                       timeout=DEADLINE)
+        bad = score_request_to_msg(ScoreRequest(rollout_id="forged", after_ns=after))
+        bad.request_digest = mine.sha256  # another request's digest
+        camera.request.publish(bad)
+        node.wait_for(re.escape(f"score request for 'forged': score_request.request_digest: "
+                                f"{mine.sha256[:12]}... is not the sha256"), timeout=DEADLINE)
+        assert not [r for r in camera.rewards if r["rollout_id"] in ("bad", "forged")]
     finally:
         code = node.stop()
     assert code == 0, node.output[-3000:]
@@ -205,7 +215,7 @@ def _answer_asking_again(camera, req, node, timeout: float = 300.0):
         try:
             return camera.answer(req, node, timeout=2.0)
         except AssertionError:
-            camera.request.publish(String(data=req.text))
+            camera.request.publish(req.msg)
     raise AssertionError(f"no answer to {req.rollout_id}:\n{node.output[-3000:]}")
 
 

@@ -33,6 +33,7 @@ from std_msgs.msg import String
 from test_learner_inputs import NT, FakeStack
 
 from drdmp_core import RewardTerms, RolloutResult
+from drdmp_ros._wire import result_to_msg, reward_terms_to_msg
 from drdmp_ros.bag import BagReader, BagWriter, bag_info
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
@@ -61,21 +62,21 @@ class AnsweringStack(FakeStack):
             key = ("result", req.rollout_id, req.attempt)
             if key not in self.answered:
                 self.answered.add(key)
-                self.result.publish(String(data=RolloutResult(
+                self.result.publish(result_to_msg(RolloutResult(
                     rollout_id=req.rollout_id, attempt=req.attempt, status="done",
                     acc_t=self.acc(req.rollout_id), time_scale=1.0, dt=4.0 / 99,
                     total_ns=4 * 10**9, ik_residual=1e-8, start_ns=3 * 10**9,
                     end_ns=7 * 10**9, joint_states=NT, final_error=1e-3,
-                    session=req.session, request_sha256=req.sha256).to_json()))
+                    session=req.session, request_sha256=req.sha256)))
         for sr in self.score_requests[-1:]:
             key = ("score", sr.rollout_id, sr.after_ns)
             if key not in self.answered:
                 self.answered.add(key)
-                self.reward.publish(String(data=RewardTerms(
+                self.reward.publish(reward_terms_to_msg(RewardTerms(
                     rollout_id=sr.rollout_id, status="scored", R_color=0.25, R_depth=0.125,
                     a=0.5, b=0.3, ratio=1.2, valid=True, message="",
                     image_ns=8 * 10**9, session=sr.session,
-                    request_sha256=sr.sha256).to_json()))
+                    request_sha256=sr.sha256), self.score_attempts[-1]))
 
     def spin_for(self, seconds: float) -> None:
         end = time.monotonic() + seconds

@@ -21,14 +21,14 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg  # noqa: E402
+from drdmp_interfaces.msg import RolloutResult as ResultMsg  # noqa: E402
 from scipy.interpolate import CubicHermiteSpline  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
 from drdmp_core import (  # noqa: E402
     LearningSession,
-    dumps,
     finite_differences,
     integrate_request,
     make_requests,
@@ -42,6 +42,7 @@ from drdmp_core.tasks import (  # noqa: E402
 )
 from drdmp_ros._msgs import joint_trajectory, stamp_to_ns, trajectory_arrays  # noqa: E402
 from drdmp_ros._qos import LATCHED, RELIABLE  # noqa: E402
+from drdmp_ros._wire import msg_to_result, request_to_msg  # noqa: E402
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -58,10 +59,12 @@ class Client(RosClient):
     def setup(self, n):
         self.traj = {arm: n.create_publisher(JointTrajectory, TOPIC.format(arm=arm), 10)
                      for arm in ARMS}
-        self.request = n.create_publisher(String, "/learner/rollout_request", LATCHED)
+        self.request = n.create_publisher(RequestMsg, "/learner/rollout_request", LATCHED)
         self.results, self.sent = [], {arm: [] for arm in ARMS}
-        n.create_subscription(String, "/executor/rollout_result",
-                              lambda m: self.results.append(json.loads(m.data)), RELIABLE)
+        # each result as the record's JSON object (what the node sent before issue 15)
+        n.create_subscription(ResultMsg, "/executor/rollout_result",
+                              lambda m: self.results.append(json.loads(msg_to_result(m)
+                                                                       .to_json())), RELIABLE)
         for arm in ARMS:
             n.create_subscription(JointTrajectory, TOPIC.format(arm=arm),
                                   lambda m, arm=arm: self.sent[arm].append(m), 10)
@@ -138,7 +141,7 @@ def test_the_executor_refuses_a_zig_zag_the_finite_differences_smoothed_away(sta
     old_scale = max(1.0, (np.abs(qd_fd) / limits.velocity).max(),
                     np.sqrt((np.abs(qdd_fd) / limits.acceleration).max()))
     assert old_scale < 3.0, old_scale  # it passed the sample-point check
-    client.request.publish(String(data=dumps(req.to_dict())))
+    client.request.publish(request_to_msg(req))
     res = client.result(req.rollout_id, ex)
     assert res["status"] == "rejected", res
     assert "exceeds its" in res["reason"] and "max_time_scale 3" in res["reason"]
@@ -192,7 +195,7 @@ def test_the_executor_s_trajectories_are_accepted_and_within_the_limits(stack, t
     episodes = sim.count(r"episode \d+:")
     refused = sim.count(r"rejected trajectory")
     n_sent = {arm: len(v) for arm, v in client.sent.items()}
-    client.request.publish(String(data=dumps(req.to_dict())))
+    client.request.publish(request_to_msg(req))
     res = client.result(req.rollout_id, ex)
     assert res["status"] == "done", res
     sim.wait_for(r"episode \d+:", count=episodes + 1, timeout=DEADLINE)

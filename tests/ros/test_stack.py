@@ -78,6 +78,7 @@ def test_drdmp_stack_learns_like_the_in_process_loop_and_records_every_rollout(t
     assert "learner exited with code 0" in out
     assert_same_policy(LearningSession.open(session_dir).learner, ref)
 
+    from drdmp_ros._wire import msg_to_request
     from drdmp_ros.bag import BagReader
 
     with BagReader(bag_dir) as bag:
@@ -85,16 +86,18 @@ def test_drdmp_stack_learns_like_the_in_process_loop_and_records_every_rollout(t
     by_topic: dict[str, list] = {}
     for m in msgs:
         by_topic.setdefault(m.topic, []).append(m.msg)
-    requested = {json.loads(m.data)["rollout_id"] for m in by_topic["/learner/rollout_request"]}
+    # typed messages (drdmp_interfaces, issue 15), each naming its request's content digest
+    requests = by_topic["/learner/rollout_request"]
+    requested = {m.rollout_id for m in requests}
     assert len(requested) == K * UPDATES
+    assert all(msg_to_request(m).sha256 == m.request_digest for m in requests)
     results = {}
     for m in by_topic["/executor/rollout_result"]:
-        r = json.loads(m.data)
-        results[r["rollout_id"]] = r["status"]
+        results[m.rollout_id] = m.status
     assert set(results) == requested
     assert sorted(results.values()) == sorted(statuses)
     done = sum(s == "done" for s in statuses)
-    rewards = {json.loads(m.data)["rollout_id"] for m in by_topic["/vision_reward/reward"]}
+    rewards = {m.rollout_id for m in by_topic["/vision_reward/reward"]}
     assert len(rewards) == done
     assert len(by_topic["/executor/executed_trajectory"]) >= done
     assert len(by_topic["/camera/color/image_raw"]) >= done

@@ -1,9 +1,12 @@
 """Malformed inputs to sim_backend, executor and learner are rejected with a logged reason, and
-every node keeps working (it still executes, answers and validates afterwards)."""
+every node keeps working (it still executes, answers and validates afterwards). The learner's,
+executor's and vision node's topics carry drdmp_interfaces messages (issue 15): their malformed
+inputs are typed messages with values that do not convert."""
 
 from __future__ import annotations
 
 import json
+import math
 
 import numpy as np
 import pytest
@@ -14,17 +17,25 @@ from drdmp_ros._env import ensure_ros_environment
 
 ensure_ros_environment()
 
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg  # noqa: E402
+from drdmp_interfaces.msg import RolloutRequest as RequestMsg  # noqa: E402
+from drdmp_interfaces.msg import RolloutResult as ResultMsg  # noqa: E402
 from rcl_interfaces.msg import Parameter, ParameterType, ParameterValue  # noqa: E402
 from rcl_interfaces.srv import SetParameters  # noqa: E402
 from sensor_msgs.msg import JointState  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
 from std_srvs.srv import Trigger  # noqa: E402
 from trajectory_msgs.msg import JointTrajectory  # noqa: E402
 
-from drdmp_core import LearningSession, RewardTerms, RolloutResult, dumps  # noqa: E402
+from drdmp_core import LearningSession, RewardTerms, RolloutResult  # noqa: E402
 from drdmp_core.tasks import ClothFoldTask, make_cloth_learner  # noqa: E402
 from drdmp_ros._msgs import joint_trajectory  # noqa: E402
 from drdmp_ros._qos import LATCHED, RELIABLE  # noqa: E402
+from drdmp_ros._wire import (  # noqa: E402
+    msg_to_result,
+    request_to_msg,
+    result_to_msg,
+    reward_terms_to_msg,
+)
 
 pytestmark = [pytest.mark.ros, pytest.mark.slow]
 
@@ -39,12 +50,19 @@ class Client(RosClient):
     def setup(self, n):
         self.traj = n.create_publisher(JointTrajectory, LEFT, 10)
         self.js = n.create_publisher(JointState, "/joint_states", 10)
-        self.request = n.create_publisher(String, "/learner/rollout_request", LATCHED)
-        self.result = n.create_publisher(String, "/executor/rollout_result", RELIABLE)
-        self.reward = n.create_publisher(String, "/vision_reward/reward", RELIABLE)
-        self.results = []
-        n.create_subscription(String, "/executor/rollout_result",
-                              lambda m: self.results.append(json.loads(m.data)), RELIABLE)
+        self.request = n.create_publisher(RequestMsg, "/learner/rollout_request", LATCHED)
+        self.result = n.create_publisher(ResultMsg, "/executor/rollout_result", RELIABLE)
+        self.reward = n.create_publisher(RewardTermsMsg, "/vision_reward/reward", RELIABLE)
+        self.results = []  # each as the record's JSON object
+        n.create_subscription(ResultMsg, "/executor/rollout_result", lambda m: self.results
+                              .append(json.loads(msg_to_result(m).to_json())), RELIABLE)
+
+
+def with_fields(msg, **fields):
+    """``msg`` with ``fields`` set to other values (what a faulty node sends)."""
+    for name, value in fields.items():
+        setattr(msg, name, value)
+    return msg
 
 
 def set_param(client, node: str, name: str, value):
@@ -128,14 +146,18 @@ def test_bad_requests_and_states_are_rejected_by_the_executor_which_still_execut
     client.spin_until(lambda: client.request.get_subscription_count() > 0, "executor subscription")
     task = ClothFoldTask()
     session = LearningSession(make_cloth_learner(task, method="dmp", rollouts=2, seed=3), None)
-    good = session.next_request().to_dict()
-    nan = json.loads(dumps(good))
-    nan["f"][5][2] = None
-    short = dict(good, f=good["f"][:-1])
-    for i, (text, reason) in enumerate([("{not json", "not valid JSON"),
-                                        (dumps(nan), "request.f"),
-                                        (dumps(short), "request.f: expected shape")]):
-        client.request.publish(String(data=text))
+    good = session.next_request()
+    nt, d = good.f.shape
+    nan = good.f.ravel().tolist()
+    nan[5 * d + 2] = math.nan
+    for i, (msg, reason) in enumerate([
+            (with_fields(request_to_msg(good), f=nan), "request.f: expected finite values"),
+            (with_fields(request_to_msg(good), f_shape=[nt - 1, d]),
+             "request.f_shape: expected (Nt, d)"),
+            (with_fields(request_to_msg(good), f=nan[:-1]), "request.f: expected"),
+            (with_fields(request_to_msg(good), request_digest="0" * 64),
+             "is not the sha256 of the request's content")]):
+        client.request.publish(msg)
         line = ex.wait_for(r"rejected rollout request", count=i + 1, timeout=DEADLINE)
         assert reason in line, (reason, line)
     bad_js = JointState(name=["left_wam_j1", "left_wam_j2"], position=[0.1])
@@ -143,10 +165,10 @@ def test_bad_requests_and_states_are_rejected_by_the_executor_which_still_execut
     ex.wait_for(r"rejected joint state: 2 names but 1 positions", timeout=DEADLINE)
     # still working: a valid request is planned, executed on the simulator and reported
     client.call(Trigger, "/scene_ready", Trigger.Request())
-    client.request.publish(String(data=dumps(good)))
-    client.spin_until(lambda: any(r["rollout_id"] == good["rollout_id"] for r in client.results),
+    client.request.publish(request_to_msg(good))
+    client.spin_until(lambda: any(r["rollout_id"] == good.rollout_id for r in client.results),
                       "the result of the valid request", timeout=180)
-    res = next(r for r in client.results if r["rollout_id"] == good["rollout_id"])
+    res = next(r for r in client.results if r["rollout_id"] == good.rollout_id)
     assert res["status"] in ("done", "rejected"), res
     if res["status"] == "done":
         assert len(res["acc_t"]) == task.n_steps and np.all(np.isfinite(res["acc_t"]))
@@ -161,16 +183,16 @@ def test_learner_ignores_unasked_rollouts_and_validates_parameters(stack):
     unasked = RolloutResult(rollout_id="e0042-k99", status="done", acc_t=np.zeros(100),
                             time_scale=1.0, dt=0.04, total_ns=4 * 10**9, ik_residual=0.0,
                             start_ns=10**9, end_ns=5 * 10**9, joint_states=100, final_error=0.0)
-    client.result.publish(String(data=unasked.to_json()))
+    client.result.publish(result_to_msg(unasked))
     learner.wait_for(r"ignored a rollout result for rollout 'e0042-k99'", timeout=DEADLINE)
     terms = RewardTerms(rollout_id="e0042-k99", status="scored", R_color=0.1, R_depth=0.1,
                         a=0.5, b=0.3, ratio=1.1, valid=True, message="", image_ns=6 * 10**9)
-    client.reward.publish(String(data=terms.to_json()))
+    client.reward.publish(reward_terms_to_msg(terms))
     learner.wait_for(r"ignored reward terms for rollout 'e0042-k99'", timeout=DEADLINE)
-    client.reward.publish(String(data="[1, 2]"))
-    learner.wait_for(r"ignored reward terms: reward: expected a JSON object", timeout=DEADLINE)
-    client.reward.publish(String(data=dumps({**terms.to_dict(), "rollout_id": "x",
-                                             "R_color": "NaN?"})))
+    client.reward.publish(with_fields(reward_terms_to_msg(terms), status="maybe"))
+    learner.wait_for(r"ignored reward terms: reward.status: expected one of", timeout=DEADLINE)
+    client.reward.publish(with_fields(reward_terms_to_msg(terms), rollout_id="x",
+                                      r_color=math.nan))
     learner.wait_for(r"ignored reward terms: reward.R_color: expected a finite number",
                      timeout=DEADLINE)
     # parameters: the session's method is fixed, eta is validated, epsilon can change

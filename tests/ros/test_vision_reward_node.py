@@ -22,15 +22,23 @@ from drdmp_ros._env import ensure_ros_environment, ros_environment
 
 ensure_ros_environment()
 
+from builtin_interfaces.msg import Time  # noqa: E402
+from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg  # noqa: E402
+from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg  # noqa: E402
 from ros_client import RosClient  # noqa: E402
 from sensor_msgs.msg import CameraInfo, Image  # noqa: E402
-from std_msgs.msg import String  # noqa: E402
 
-from drdmp_core import depth_from_16uc1, load_vision_params, vision_reward  # noqa: E402
+from drdmp_core import (  # noqa: E402
+    ScoreRequest,
+    depth_from_16uc1,
+    load_vision_params,
+    vision_reward,
+)
 from drdmp_core.sim import Cloth, PinholeCamera, load_camera_params, load_cloth_params  # noqa: E402
 from drdmp_ros._images import array_to_image, camera_info_from_K  # noqa: E402
 from drdmp_ros._msgs import ns_to_stamp  # noqa: E402
 from drdmp_ros._qos import RELIABLE as QOS  # noqa: E402
+from drdmp_ros._wire import msg_to_reward_terms, score_request_to_msg  # noqa: E402
 
 pytestmark = pytest.mark.ros
 
@@ -119,10 +127,10 @@ class Client(RosClient):
         self.color = n.create_publisher(Image, "/camera/color/image_raw", QOS)
         self.depth = n.create_publisher(Image, "/camera/depth/image_raw", QOS)
         self.info = n.create_publisher(CameraInfo, "/camera/color/camera_info", QOS)
-        self.request_pub = n.create_publisher(String, "/learner/score_request", QOS)
-        self.rewards: list[dict] = []
-        n.create_subscription(String, "/vision_reward/reward",
-                              lambda m: self.rewards.append(json.loads(m.data)), QOS)
+        self.request_pub = n.create_publisher(ScoreRequestMsg, "/learner/score_request", QOS)
+        self.rewards: list[dict] = []  # each as the record's JSON object
+        n.create_subscription(RewardTermsMsg, "/vision_reward/reward", lambda m: self.rewards
+                              .append(json.loads(msg_to_reward_terms(m).to_json())), QOS)
 
     def spin_until(self, condition, what: str, timeout: float = DEADLINE, node=None):
         try:
@@ -144,10 +152,12 @@ class Client(RosClient):
         self.info.publish(camera_info_from_K(camera.K, width or camera.width,
                                              height or camera.height, "cam"))
 
-    def request(self, rollout_id: str, after_ns: int):
-        t = ns_to_stamp(after_ns)
-        self.request_pub.publish(String(data=json.dumps(
-            {"rollout_id": rollout_id, "after": {"sec": t.sec, "nanosec": t.nanosec}})))
+    def request(self, rollout_id: str, after_ns: int, **fields):
+        """Publish a score request (``fields``: message fields set to other values)."""
+        msg = score_request_to_msg(ScoreRequest(rollout_id=rollout_id, after_ns=after_ns))
+        for name, value in fields.items():
+            setattr(msg, name, value)
+        self.request_pub.publish(msg)
 
     def reward(self, rollout_id: str, node, count: int = 1) -> dict:
         """Wait for the ``count``-th reward of ``rollout_id``; return it."""
@@ -242,14 +252,14 @@ def test_malformed_input_is_rejected_and_the_node_keeps_running(camera, client):
         short.data = short.data[: len(short.data) - 100]
         client.color.publish(short)
         # malformed requests
-        for text in ("{not json", json.dumps({"rollout_id": "x"}), json.dumps([1, 2]),
-                     json.dumps({"rollout_id": "y", "after": {"sec": 1, "nanosec": -5}})):
-            client.request_pub.publish(String(data=text))
+        client.request("y", T0, after=Time(sec=1, nanosec=2 * 10**9))
+        client.request("z", T0, request_digest="0" * 64)
         reasons = ["encoding 'mono8'", "differ in size", "differs from the CameraInfo's 320x240",
-                   "ns: data: expected height * step", "{not json",
-                   '{"rollout_id": "x"}\': score_request: missing field \'after\'',
-                   "[1, 2]\': score_request: expected a JSON object",
-                   "score_request.after.nanosec: expected an integer in [0, 1e9)"]
+                   "ns: data: expected height * step",
+                   "score request for 'y': score_request.after.nanosec: expected an integer in "
+                   "[0, 1e9), got 2000000000",
+                   "score request for 'z': score_request.request_digest: 000000000000... is "
+                   "not the sha256 of the request's content"]
         client.spin_until(lambda: all(r in node.output for r in reasons),
                           "a logged reason for each malformed input", node=node)
         assert node.output.count("rejected (") >= len(reasons)
