@@ -256,3 +256,24 @@ def test_the_json_bag_of_the_previous_version_still_replays_its_updates():
     assert out["policy_max_abs_diff"] == [0.0, 0.0]
     assert [c["reward_mean"] for c in out["curve"][:2]] == [recorded[1], recorded[2]]
     assert out["bag_report"] == {"skipped_messages": [], "rollouts": [], "damaged_chunks": []}
+
+
+def test_a_typed_bag_replays_where_the_interfaces_are_not_installed(tmp_path):
+    """Another computer, without drdmp_interfaces built: the requests are decoded from the
+    bag's own definitions (mcap_ros2) and converted by attribute; the replay is the same."""
+    from test_bag_typed import BLOCK
+
+    rec = SessionBag(tmp_path / "bag", typed=True)
+    (tmp_path / "sitecustomize.py").write_text(BLOCK)
+    env = ros_environment()
+    env["PYTHONPATH"] = str(tmp_path)
+    res = subprocess.run([*DRDMP, "learn", "--from-bag", str(tmp_path / "bag"), "--out",
+                          str(tmp_path / "replay.json")], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    check = subprocess.run([sys.executable, "-c", "import drdmp_interfaces"], env=env,
+                           capture_output=True, text=True, timeout=60)
+    assert check.returncode != 0 and "blocked for this test" in check.stderr  # (the block works)
+    out = json.loads((tmp_path / "replay.json").read_text())
+    check_replay(out, rec.session)
+    assert out["bag_report"]["skipped_messages"] == []
