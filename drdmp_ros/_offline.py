@@ -1,13 +1,15 @@
 """``drdmp learn --from-bag``: rerun the policy updates of a recorded session without a robot.
 
 The bag of a learning run (config/stack.yaml records it) holds, per rollout, the request (the
-latent sample omega_k and the excitation f_t it applied), the learner's outcome
-(``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request they are
-the rewards of; published before the rollout counts, see docs/ros_stack.md) and progress
-messages, the learner's settings (``/learner/settings``) and the policy mean after every
-update. This module only reads them; the replay (the recorded settings: the updates reproduced
-exactly) and the off-policy updates of another method are :func:`drdmp_core.relearn`'s (see
-its module for what off-policy means here, and docs/bags.md).
+latent sample omega_k and the excitation f_t it applied; a drdmp_interfaces/msg/RolloutRequest,
+or JSON in std_msgs/String in bags recorded before issue 15: both are read), the learner's
+outcome (``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request
+they are the rewards of; published before the rollout counts, see docs/ros_stack.md) and
+progress messages, the learner's settings (``/learner/settings``) and the policy mean after
+every update. This module only reads them; the replay (the recorded settings: the updates
+reproduced exactly) and the off-policy updates of another method are
+:func:`drdmp_core.relearn`'s (see its module for what off-policy means here, and
+docs/bags.md).
 
 What a bag may hold besides (junk, messages of other types, forged or conflicting messages on
 these topics, damaged chunks) is skipped, never fatal, and reported: each skipped message is

@@ -119,8 +119,8 @@ class Executor(Node):
             f"{self.envelope['mode']}, acceleration limits {self.limits.acceleration.tolist()}")
 
     # ------------------------------------------------------------------ inputs
-    def on_request(self, msg) -> None:
-        try:  # a drdmp_interfaces/msg/RolloutRequest
+    def on_request(self, msg: RequestMsg) -> None:
+        try:
             req = msg_to_request(msg)
         except ValueError as exc:
             self.rejected += 1
