@@ -1,13 +1,15 @@
 """``drdmp learn --from-bag``: rerun the policy updates of a recorded session without a robot.
 
 The bag of a learning run (config/stack.yaml records it) holds, per rollout, the request (the
-latent sample omega_k and the excitation f_t it applied), the learner's outcome
-(``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request they are
-the rewards of; published before the rollout counts, see docs/ros_stack.md) and progress
-messages, the learner's settings (``/learner/settings``) and the policy mean after every
-update. This module only reads them; the replay (the recorded settings: the updates reproduced
-exactly) and the off-policy updates of another method are :func:`drdmp_core.relearn`'s (see
-its module for what off-policy means here, and docs/bags.md).
+latent sample omega_k and the excitation f_t it applied; a drdmp_interfaces/msg/RolloutRequest,
+or JSON in std_msgs/String in bags recorded before issue 15: both are read), the learner's
+outcome (``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request
+they are the rewards of; published before the rollout counts, see docs/ros_stack.md) and
+progress messages, the learner's settings (``/learner/settings``) and the policy mean after
+every update. This module only reads them; the replay (the recorded settings: the updates
+reproduced exactly) and the off-policy updates of another method are
+:func:`drdmp_core.relearn`'s (see its module for what off-policy means here, and
+docs/bags.md).
 
 What a bag may hold besides (junk, messages of other types, forged or conflicting messages on
 these topics, damaged chunks) is skipped, never fatal, and reported: each skipped message is
@@ -23,6 +25,7 @@ counted with its reason, and each rollout that cannot be told apart from a forge
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import json
 import sys
@@ -50,6 +53,7 @@ _MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script")
 REQUEST, OUTCOME, PROGRESS, SETTINGS = ("/learner/rollout_request", "/learner/rollout_outcome",
                                         "/learner/progress", "/learner/settings")
 _STRING = "std_msgs/msg/String"
+_REQUEST_MSG = "drdmp_interfaces/msg/RolloutRequest"
 
 
 def _stack_namespace(topics, bag_dir) -> str:
@@ -87,6 +91,17 @@ def _json_object(m) -> tuple[dict, str]:
     if not isinstance(obj, dict):
         raise _Skip("not a JSON object", type(obj).__name__)
     return obj, text
+
+
+def _typed_request(msg):
+    """A recorded drdmp_interfaces/msg/RolloutRequest -> RolloutRequest (its sha256, which the
+    outcome names, is that of its content: the same as of the JSON text of older bags)."""
+    from drdmp_ros._wire import msg_to_request
+
+    try:
+        return msg_to_request(msg)
+    except (ValueError, TypeError, AttributeError) as exc:
+        raise _Skip("invalid request", str(exc)[:120]) from None
 
 
 def _rewards(value, what: str) -> np.ndarray:
@@ -182,8 +197,13 @@ def read_session(bag_dir) -> dict:
         topic = {ns + t: t for t in (REQUEST, OUTCOME, PROGRESS, SETTINGS)}
         for m in bag.messages(list(topic)):
             try:
-                obj, text = _json_object(m)
                 name = topic[m.topic]
+                if name == REQUEST and m.type == _REQUEST_MSG:  # bags of typed messages
+                    req = _typed_request(m.msg)
+                    by_sha[req.sha256] = req
+                    by_id[req.rollout_id][dataclasses.replace(req, attempt=0).sha256] = req
+                    continue
+                obj, text = _json_object(m)
                 if name == REQUEST:
                     try:
                         req = parse_request(obj)
