@@ -268,6 +268,8 @@ NODE_PARAMETERS: dict[str, tuple[ParamSpec, ...]] = {
         _p("allow_nonzero_velocity_at_trajectory_end", "bool", False,
            "accept a last point not at rest (Jazzy's JointTrajectoryController: false)"),
         _p("publish_clock", "bool", True, "publish /clock (simulated time)"),
+        _p("real_time_factor", "float", 0.0, "simulated s per wall s of a motion's playback "
+           "(0 = all at once)", low=0.0),
         *_EXECUTION,
         _p("max_duration", "float", 180.0, "s: longest trajectory accepted", above=0.0),
     ),

@@ -32,6 +32,11 @@ and asks for it to be executed again) are other requests, executed for themselve
 learner refuses an answer that names another request. A request arriving while another
 executes waits its turn. A request whose DMP lasts longer than ``max_duration`` is answered
 ``rejected`` with the reason, before anything is planned.
+
+The node also serves the ExecuteRollout action on ``~/execute_rollout``
+(:mod:`drdmp_ros.nodes._rollout_action`): a goal is a request that joins the same queue (its
+result is also published on the result topic), with feedback of the motion's progress; a
+cancel stops the arms (each controller is sent a hold at the latest joint positions).
 """
 
 from __future__ import annotations
@@ -40,7 +45,6 @@ import math
 import sys
 import time
 from collections import OrderedDict
-from types import SimpleNamespace
 
 import numpy as np
 from builtin_interfaces.msg import Duration
@@ -50,12 +54,13 @@ from sensor_msgs.msg import JointState
 from std_msgs.msg import String
 from trajectory_msgs.msg import JointTrajectory, JointTrajectoryPoint
 
-from drdmp_core import RolloutResult, duration_ns, parse_request
+from drdmp_core import RolloutResult, parse_request
 from drdmp_core.tasks import ClothFoldTask, ClothTaskConfig, plan_rollout
 from drdmp_ros._msgs import joint_trajectory, ns_to_stamp, stamp_to_ns
 from drdmp_ros._qos import LATCHED, RELIABLE, STATE
 from drdmp_ros.nodes._limits import declare_execution
 from drdmp_ros.nodes._params import param_reader
+from drdmp_ros.nodes._rollout_action import RolloutAction, not_planned
 from drdmp_ros.nodes._run import guarded, spin_node
 
 
@@ -111,6 +116,7 @@ class Executor(Node):
         self.create_subscription(JointState, js_topic, guarded(self)(self.on_joint_state), STATE)
         self.create_timer(0.05, guarded(self)(self.tick),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        self.action = RolloutAction(self)  # ~/execute_rollout: goals join the same queue
         self.get_logger().info(
             f"executor ready: arms {[a for a, _ in self.arms]}, envelope "
             f"{self.envelope['mode']}, acceleration limits {self.limits.acceleration.tolist()}")
@@ -148,6 +154,7 @@ class Executor(Node):
         a = self.active
         if a is not None and a.get("start") is not None and stamp >= a["start"]:
             a["samples"].append((stamp, self._current()))
+            self.action.moving(a)
             if stamp >= a["end"]:
                 self.tick()
 
@@ -161,7 +168,7 @@ class Executor(Node):
         if self.active is None and self.queue:
             self._begin(*self.queue.pop(0))
         a = self.active
-        if a is None:
+        if self.action.tick(a) or a is None:  # (a cancelled goal is over)
             return
         waited = time.monotonic() - a["created"]
         if a["start"] is None:  # waiting for joint states and for the arms' controllers
@@ -195,15 +202,14 @@ class Executor(Node):
 
     def _begin(self, key, req) -> None:
         duration = req.dmp.duration
+        goal = self.action.take(req)  # an ExecuteRollout goal's request, or None
         if duration > self.max_duration:  # refused before the plan (IK, envelope) is made
-            plan = SimpleNamespace(status="rejected", acc_t=None, time_scale=1.0,
-                                   dt=req.dmp.dt, total_ns=max(1, duration_ns(duration)),
-                                   ik_residual=math.nan, reason=(
-                                       f"the DMP lasts {duration:g} s, longer than "
-                                       f"max_duration {self.max_duration:g} s"))
+            plan = not_planned(req, f"the DMP lasts {duration:g} s, longer than "
+                                    f"max_duration {self.max_duration:g} s")
         else:
             plan = plan_rollout(self.task, req, self.limits, **self.envelope)
         self.active = {"id": req.rollout_id, "attempt": req.attempt, "key": key, "plan": plan,
+                       "goal": goal,
                        "created": time.monotonic(),
                        "start": None,
                        "end": None, "samples": []}
@@ -231,7 +237,8 @@ class Executor(Node):
                                                        plan.total_ns, start, plan.qd[:, idx]))
 
     def _finish(self, a, status: str, reason: str) -> None:
-        self.active = None  # first: whatever happens below, this rollout is over
+        if self.active is a:  # first: whatever happens below, this rollout is over
+            self.active = None
         plan, samples, done = a["plan"], a["samples"], status == "done"
         final_error = None
         if done:
@@ -255,6 +262,7 @@ class Executor(Node):
         else:
             self.get_logger().warning(text)
         self.pub_result.publish(String(data=result.to_json()))
+        self.action.finish(a, result)
 
     def _executed(self, a) -> JointTrajectory:
         msg = JointTrajectory()

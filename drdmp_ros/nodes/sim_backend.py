@@ -21,13 +21,22 @@ The node stands in for two ros2_control joint_trajectory_controllers and an RGB-
   through positions and velocities, quintic with accelerations), efforts clipped to the
   URDF's, the garment held, released and settled, the rooftop camera), seeded from ``seed``
   and the commanded trajectory;
+- holds an arm on a one-point trajectory at ``time_from_start`` 0 (what Jazzy's controller
+  commands itself to stop: ``set_hold_position``): the arm stays at that point's positions,
+  which must be within ``start_tolerance`` of where it is (and obey the rules above); a rollout
+  being played back (``real_time_factor`` > 0) stops there, both arms (the simulated garment
+  couples them), without images. An empty trajectory is refused ("Empty trajectory
+  received."), as by the controller, and changes nothing;
 - publishes ``/joint_states`` at ``joint_state_rate`` over the motion, then the colour (rgb8)
   and depth (32FC1 m, or 16UC1 mm with ``depth_encoding``) images and the CameraInfo, stamped
   when the garment has settled, with transient-local durability (a late subscriber gets the
   last pair);
 - owns the simulated time: it publishes ``/clock`` (the other nodes run with
   ``use_sim_time``), advancing with the wall clock while idle and jumping over each episode,
-  which is simulated as fast as the computer allows;
+  which is simulated as fast as the computer allows; with ``real_time_factor`` > 0 the
+  episode is still simulated in one go, but its joint states are then played back paced,
+  ``real_time_factor`` simulated seconds per wall-clock second (the clock with them), so that
+  a hold can stop the motion half-way, as on the real arms;
 - services ``~/reset`` (std_srvs/Trigger: arms back to the start configuration, garment
   discarded) and ``/scene_ready`` (std_srvs/Trigger, what a human answers on the real set-up:
   the scene is reset and ready for the next rollout).
@@ -37,6 +46,7 @@ The two arms' trajectories of an episode must have the same point times.
 
 from __future__ import annotations
 
+import dataclasses
 import sys
 import time
 
@@ -86,6 +96,9 @@ class SimBackend(Node):
         self.max_duration = p("max_duration", 180.0, "s: longest trajectory accepted (the "
                               "executor's max_duration times its max_time_scale); a longer "
                               "one is refused with the reason, nothing moves")
+        self.rt_factor = p("real_time_factor", 0.0, "simulated s per wall-clock s at which a "
+                           "rollout's joint states are played back (0 = as fast as possible, "
+                           "all at once: a hold cannot stop a motion half-way)")
         if self.depth_encoding not in ("32FC1", "16UC1"):
             raise ValueError(f"depth_encoding: expected '32FC1' or '16UC1', got "
                              f"{self.depth_encoding!r}")
@@ -98,6 +111,8 @@ class SimBackend(Node):
         self.q_start = self.task.start_configuration().copy()
         self.q = self.q_start.copy()
         self.pending: dict[str, tuple] = {}
+        self.playback = None  # a rollout's joint states being played back (real_time_factor)
+        self._rate = 1.0      # simulated s per wall-clock s now
         self.rejected = 0
         self.errors = 0
         self.episodes = 0
@@ -117,13 +132,21 @@ class SimBackend(Node):
         self.create_service(Trigger, "scene_ready", guarded(self)(self.on_scene_ready))
         self.create_timer(1.0 / idle_rate, guarded(self)(self.tick),
                           clock=Clock(clock_type=ClockType.STEADY_TIME))
+        if self.rt_factor > 0:
+            self.create_timer(0.25 / self.js_rate, guarded(self)(self._play_step),
+                              clock=Clock(clock_type=ClockType.STEADY_TIME))
         self.get_logger().info(f"sim_backend ready: arms {list(self.arms)}, seed {self.seed}")
 
     # ------------------------------------------------------------------ time
     def _now(self) -> int:
-        """Simulated time (ns): advances with the wall clock while idle."""
+        """Simulated time (ns): advances with the wall clock while idle (and at
+        ``real_time_factor`` during a playback)."""
         w0, s0 = self._idle_from
-        return max(self.sim_ns, s0 + int((time.monotonic() - w0) * 1e9))
+        return max(self.sim_ns, s0 + int((time.monotonic() - w0) * 1e9 * self._rate))
+
+    def _set_rate(self, rate: float) -> None:
+        self._set_time(self._now())
+        self._rate = rate
 
     def _set_time(self, ns: int) -> None:
         self.sim_ns = max(int(ns), self._now())
@@ -133,6 +156,8 @@ class SimBackend(Node):
 
     def tick(self) -> None:
         self._set_time(self._now())
+        if self.playback is not None:  # the played-back states are the arms' now
+            return
         self.pub_js.publish(joint_state(self.names, self.q, np.zeros_like(self.q), self.sim_ns))
         for _, _, received, _ in list(self.pending.values()):
             if time.monotonic() - received > self.pair_timeout:
@@ -150,6 +175,7 @@ class SimBackend(Node):
 
     # ------------------------------------------------------------------ services
     def on_reset(self, request, response):
+        self._stop_playback()
         self.q = self.q_start.copy()
         self.pending.clear()
         self.tick()  # the new state goes out before the answer
@@ -172,6 +198,15 @@ class SimBackend(Node):
                 velocities=tuple(pt.velocities), accelerations=tuple(pt.accelerations),
                 effort=tuple(pt.effort)) for pt in msg.points]
             stamp = stamp_to_ns(msg.header.stamp)
+            if len(points) == 1 and points[0].time_from_start_ns == 0:
+                self._hold(arm, msg.joint_names, points[0], stamp)
+                return
+            if self.playback is not None:
+                self.rejected += 1
+                self.get_logger().warning(
+                    f"rejected trajectory for {arm}: the arms are executing a rollout (the "
+                    f"simulator cannot replace a running motion; a hold stops it)")
+                return
             last = points[-1].time_from_start_ns if points else 0
             if last > self.max_duration * 1e9:  # the simulation would take minutes
                 self.rejected += 1
@@ -198,6 +233,56 @@ class SimBackend(Node):
 
         return on_trajectory
 
+    def _hold(self, arm: str, joint_names, point: TrajectoryPointValues, stamp: int) -> None:
+        """A one-point trajectory at time 0: the arm holds that point's positions."""
+        names, idx = self.arms[arm]
+        # the point held for a nanosecond: accepted by the controller's rules (names, sizes,
+        # finite values, at rest) and the start tolerance exactly when the hold is
+        accepted, reason = accept_trajectory(
+            names, joint_names, [point, dataclasses.replace(point, time_from_start_ns=1)],
+            current=self.q[idx], limits=self.limits.subset(idx), start_tolerance=self.start_tol,
+            allow_nonzero_velocity_at_trajectory_end=self.allow_end_velocity,
+            stamp_ns=stamp, now_ns=self._now())
+        if accepted is None:
+            self.rejected += 1
+            self.get_logger().warning(f"rejected hold for {arm}: {reason}; the arm goes on")
+            return
+        self.pending.pop(arm, None)  # a new trajectory replaces the controller's last one
+        pb = self._stop_playback()
+        self.q[idx] = accepted.q[0]
+        if pb is not None:
+            moved = (self.sim_ns - pb["start"]) / 1e9
+            self.get_logger().info(
+                f"hold for {arm}: the rollout stops {moved:.3f} s into its "
+                f"{pb['total'] / 1e9:.3f} s motion; both arms hold (the simulated garment "
+                f"couples them); no images")
+        else:
+            self.get_logger().info(f"hold for {arm}: the arm holds its position")
+        self.pub_js.publish(joint_state(self.names, self.q, np.zeros_like(self.q), self.sim_ns))
+
+    def _stop_playback(self):
+        """End a playback where it is (the arms at the last state played); return it."""
+        pb, self.playback = self.playback, None
+        if pb is not None:
+            self._set_rate(1.0)
+        return pb
+
+    def _play_step(self) -> None:
+        """Publish the played-back joint states that are due; the episode's end at the last."""
+        pb = self.playback
+        if pb is None:
+            return
+        now = self._now()
+        states = pb["states"]
+        while pb["next"] < len(states) and states[pb["next"]][0] <= now:
+            stamp, q, qd = states[pb["next"]]
+            pb["next"] += 1
+            self.q = q.copy()
+            self._publish_state(stamp, q, qd)
+        if pb["next"] == len(states):
+            self._stop_playback()
+            pb["done"]()
+
     def _execute(self) -> None:
         pend, self.pending = self.pending, {}
         stamp, first, _, arrived = next(iter(pend.values()))
@@ -220,27 +305,47 @@ class SimBackend(Node):
         start = max(stamp, arrived)  # the motion starts at its stamp, or on arrival if later
         total = int(t[-1])
 
+        paced = self.rt_factor > 0
+        motion = []  # (time from start ns, q, qd) of each joint state
+
         def publish_motion(tr) -> None:
             # the joint states go out as soon as the arms' motion is simulated, so that the
             # executor processes them while the garment is being simulated
             step = max(1, round(1.0 / (self.js_rate * tr.dt)))
             for k in range(0, tr.t.size, step):
                 if tr.t[k] * 1e9 < total:
-                    self._publish_state(start + round(tr.t[k] * 1e9), tr.q[k], tr.qd[k])
+                    motion.append((round(tr.t[k] * 1e9), tr.q[k], tr.qd[k]))
             k_end = int(np.argmin(np.abs(tr.t * 1e9 - total)))
-            self._publish_state(start + total, tr.q[k_end], tr.qd[k_end])
-            self.q = tr.q[k_end].copy()
+            motion.append((total, tr.q[k_end], tr.qd[k_end]))
+            if not paced:
+                for offset, q, qd in motion:
+                    self._publish_state(start + offset, q, qd)
+                self.q = tr.q[k_end].copy()
 
         t0 = time.perf_counter()
         ep = simulate_episode(self.task, Q, dt, self.seed, on_tracked=publish_motion,
                               reference=reference)
         wall = time.perf_counter() - t0
+        if paced:  # played back from now (or the stamp, if later); the images at its end
+            begin = max(start, self._now())
+            self._set_time(begin)
+            self._rate = self.rt_factor
+            self.playback = {
+                "start": begin, "total": total, "next": 0,
+                "states": [(begin + o, q.copy(), qd.copy()) for o, q, qd in motion],
+                "done": lambda: self._episode_done(ep, begin, total, t.size, wall)}
+            return
+        self._episode_done(ep, start, total, t.size, wall)
+
+    def _episode_done(self, ep, start: int, total: int, n_points: int, wall: float) -> None:
+        """The motion is over: the images when the garment has settled, the episode's line."""
         tr = ep.tracking
         shot = start + total + round(self.task.config.settle_time * 1e9)
         self._set_time(shot)
         self._publish_images(ep, shot)
         self.episodes += 1
-        self.get_logger().info(f"episode {self.episodes}: {t.size} points over {total / 1e9:.3f} s "
+        self.get_logger().info(f"episode {self.episodes}: {n_points} points over "
+                               f"{total / 1e9:.3f} s "
                                f"simulated in {wall:.2f} s; tracking error "
                                f"{tr.error_max.max():.4f} rad; peak joint speed "
                                f"{np.abs(tr.qd).max():.3f} rad/s")
