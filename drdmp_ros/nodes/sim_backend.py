@@ -34,9 +34,10 @@ The node stands in for two ros2_control joint_trajectory_controllers and an RGB-
 - owns the simulated time: it publishes ``/clock`` (the other nodes run with
   ``use_sim_time``), advancing with the wall clock while idle and jumping over each episode,
   which is simulated as fast as the computer allows; with ``real_time_factor`` > 0 the
-  episode is still simulated in one go, but its joint states are then played back paced,
-  ``real_time_factor`` simulated seconds per wall-clock second (the clock with them), so that
-  a hold can stop the motion half-way, as on the real arms;
+  episode is still simulated in one go (the simulated clock paused meanwhile), but its joint
+  states are then played back paced, ``real_time_factor`` simulated seconds per wall-clock
+  second (the clock with them), so that a hold can stop the motion half-way, as on the real
+  arms;
 - services ``~/reset`` (std_srvs/Trigger: arms back to the start configuration, garment
   discarded) and ``/scene_ready`` (std_srvs/Trigger, what a human answers on the real set-up:
   the scene is reset and ready for the next rollout).
@@ -251,10 +252,10 @@ class SimBackend(Node):
         pb = self._stop_playback()
         self.q[idx] = accepted.q[0]
         if pb is not None:
-            moved = (self.sim_ns - pb["start"]) / 1e9
             self.get_logger().info(
-                f"hold for {arm}: the rollout stops {moved:.3f} s into its "
-                f"{pb['total'] / 1e9:.3f} s motion; both arms hold (the simulated garment "
+                f"hold for {arm}: the rollout stops {(self.sim_ns - pb['stamp']) / 1e9:.3f} s "
+                f"after its trajectory's stamp, {(self.sim_ns - pb['start']) / 1e9:.3f} s into "
+                f"its {pb['total'] / 1e9:.3f} s motion; both arms hold (the simulated garment "
                 f"couples them); no images")
         else:
             self.get_logger().info(f"hold for {arm}: the arm holds its position")
@@ -322,16 +323,18 @@ class SimBackend(Node):
                     self._publish_state(start + offset, q, qd)
                 self.q = tr.q[k_end].copy()
 
+        paused = self._now()  # (paced: the simulated clock waits for the computation)
         t0 = time.perf_counter()
         ep = simulate_episode(self.task, Q, dt, self.seed, on_tracked=publish_motion,
                               reference=reference)
         wall = time.perf_counter() - t0
-        if paced:  # played back from now (or the stamp, if later); the images at its end
+        if paced:  # played back from its stamp (or now, if later); the images at its end
+            self._idle_from = (time.monotonic(), paused)
             begin = max(start, self._now())
             self._set_time(begin)
             self._rate = self.rt_factor
             self.playback = {
-                "start": begin, "total": total, "next": 0,
+                "start": begin, "stamp": start, "total": total, "next": 0,
                 "states": [(begin + o, q.copy(), qd.copy()) for o, q, qd in motion],
                 "done": lambda: self._episode_done(ep, begin, total, t.size, wall)}
             return
