@@ -1,14 +1,15 @@
-"""Helper processes of the drdmp_interfaces tests: typed publishers and echoes, a minimal
-ExecuteRollout action server and client, a ScoreRollout server and client.
+"""Helper processes of the drdmp_interfaces tests: typed publishers and echoes, a ScoreRollout
+server and client.
 
 ``python tests/ros/interface_processes.py ROLE [options]``; every role prints one JSON object per
 line (``{"event": ...}``) that the tests parse. Message contents are made from a seed by
 :func:`fill`, which walks the generated classes' rosidl field types, so every field of every
 type travels; :func:`plain` turns a message into JSON with floats as ``float.hex`` (exact).
 
-The action server stands in for the executor until it serves the action itself: it "moves" for
-``--steps`` steps of ``--step-time`` s, sends feedback at each, and stops at a cancel request
-(the real executor then holds the arms), answering with status "failed", reason "cancelled".
+The ExecuteRollout action is served by the executor itself and tested against it and the
+simulator (tests/ros/test_execute_action.py). The ScoreRollout server here stands in for a
+scorer: no node of the stack serves that service yet (vision_reward answers score requests on
+topics).
 """
 
 from __future__ import annotations
@@ -19,7 +20,6 @@ import math
 import random
 import struct
 import sys
-import threading
 import time
 
 from drdmp_ros._env import ensure_ros_environment
@@ -27,9 +27,7 @@ from drdmp_ros._env import ensure_ros_environment
 ensure_ros_environment()
 
 import rclpy  # noqa: E402
-from rclpy.action import ActionClient, ActionServer, CancelResponse, GoalResponse  # noqa: E402
-from rclpy.callback_groups import ReentrantCallbackGroup  # noqa: E402
-from rclpy.executors import ExternalShutdownException, MultiThreadedExecutor  # noqa: E402
+from rclpy.executors import ExternalShutdownException  # noqa: E402
 from rclpy.node import Node  # noqa: E402
 from rclpy.qos import DurabilityPolicy, QoSProfile, ReliabilityPolicy  # noqa: E402
 from rosidl_parser.definition import (  # noqa: E402
@@ -41,7 +39,6 @@ from rosidl_parser.definition import (  # noqa: E402
     NamespacedType,
 )
 
-ACTION = "/drdmp_test/execute_rollout"
 SERVICE = "/drdmp_test/score_rollout"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
@@ -165,127 +162,6 @@ def echo(args) -> None:
     sys.exit(0 if len(got) == len(args.types) else 1)
 
 
-# ---------------------------------------------------------------------------- the action
-def action_server(args) -> None:
-    from drdmp_interfaces.action import ExecuteRollout
-    from drdmp_interfaces.msg import RolloutResult
-    from trajectory_msgs.msg import JointTrajectoryPoint
-
-    node = Node("drdmp_test_action_server")
-    group = ReentrantCallbackGroup()
-    feedback_topic = ACTION + "/_action/feedback"
-
-    def on_goal(goal):
-        ok = goal.request.rollout_id != ""
-        emit(event="goal", rollout_id=goal.request.rollout_id, accepted=ok)
-        return GoalResponse.ACCEPT if ok else GoalResponse.REJECT
-
-    def on_cancel(_handle):
-        emit(event="cancel_requested")
-        return CancelResponse.ACCEPT
-
-    def execute(handle):
-        req = handle.request.request
-        names = [f"j{i}" for i in range(3)]
-        # feedback is a topic: wait until the client's subscription is matched (discovery)
-        t_wait = time.monotonic() + 10.0
-        while node.count_subscribers(feedback_topic) == 0 and time.monotonic() < t_wait:
-            time.sleep(0.01)
-        result = ExecuteRollout.Result()
-        res = result.result
-        res.session_id, res.request_digest = req.session_id, req.request_digest
-        res.rollout_id, res.attempt = req.rollout_id, req.attempt
-        res.duration.sec = int(args.steps * args.step_time)
-        result.executed.joint_names = names
-        for k in range(1, args.steps + 1):
-            if handle.is_cancel_requested:
-                fb = ExecuteRollout.Feedback(rollout_id=req.rollout_id, attempt=req.attempt,
-                                             stage=ExecuteRollout.Feedback.STAGE_STOPPING)
-                handle.publish_feedback(fb)
-                res.status, res.reason = RolloutResult.STATUS_FAILED, "cancelled"
-                handle.canceled()
-                emit(event="stopped", step=k - 1)
-                return result
-            time.sleep(args.step_time)
-            q = [0.1 * k * (i + 1) for i in range(3)]
-            point = JointTrajectoryPoint(positions=q)
-            point.time_from_start.nanosec = int(k * args.step_time * 1e9)
-            result.executed.points.append(point)
-            fb = ExecuteRollout.Feedback(rollout_id=req.rollout_id, attempt=req.attempt,
-                                         stage=ExecuteRollout.Feedback.STAGE_MOVING,
-                                         fraction=k / args.steps, joint_names=names, positions=q)
-            handle.publish_feedback(fb)
-        res.status = RolloutResult.STATUS_DONE
-        res.acc_t = [float(x) for x in req.params]  # stands in for the plan's costs
-        res.sent = True
-        handle.succeed()
-        emit(event="done", steps=args.steps)
-        return result
-
-    ActionServer(node, ExecuteRollout, ACTION, execute_callback=execute,
-                 goal_callback=on_goal, cancel_callback=on_cancel, callback_group=group)
-    emit(event="ready")
-    executor = MultiThreadedExecutor(num_threads=3)
-    executor.add_node(node)
-    try:
-        executor.spin()
-    except (KeyboardInterrupt, ExternalShutdownException):  # SIGINT / SIGTERM
-        pass
-
-
-def action_client(args) -> None:
-    from drdmp_interfaces.action import ExecuteRollout
-    from drdmp_interfaces.msg import RolloutRequest
-
-    node = Node("drdmp_test_action_client")
-    client = ActionClient(node, ExecuteRollout, ACTION)
-    if not client.wait_for_server(timeout_sec=args.timeout):
-        emit(event="no_server")
-        sys.exit(1)
-    request = fill(RolloutRequest, random.Random(args.seed))
-    request.rollout_id = args.rollout_id
-    emit(event="sending", request=plain(request))
-    feedback = []
-    cancel_sent = threading.Event()
-
-    def on_feedback(msg):
-        fb = msg.feedback
-        feedback.append(fb)
-        emit(event="feedback", stage=fb.stage, fraction=fb.fraction, positions=list(fb.positions),
-             rollout_id=fb.rollout_id, attempt=fb.attempt)
-
-    future = client.send_goal_async(ExecuteRollout.Goal(request=request),
-                                    feedback_callback=on_feedback)
-    deadline = time.monotonic() + args.timeout
-    while not future.done() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-    handle = future.result() if future.done() else None
-    if handle is None or not handle.accepted:
-        emit(event="rejected")
-        sys.exit(0 if handle is not None else 1)
-    result_future = handle.get_result_async()
-    cancel_future = None
-    while not result_future.done() and time.monotonic() < deadline:
-        rclpy.spin_once(node, timeout_sec=0.05)
-        moving = [f for f in feedback if f.stage == ExecuteRollout.Feedback.STAGE_MOVING]
-        if args.cancel_after and len(moving) >= args.cancel_after and not cancel_sent.is_set():
-            cancel_sent.set()
-            cancel_future = handle.cancel_goal_async()
-            emit(event="cancel_sent", after=len(moving))
-    if not result_future.done():
-        emit(event="no_result")
-        sys.exit(1)
-    if cancel_future is not None:
-        while not cancel_future.done() and time.monotonic() < deadline:
-            rclpy.spin_once(node, timeout_sec=0.05)
-        emit(event="cancel_response",
-             goals_canceling=len(cancel_future.result().goals_canceling))
-    res = result_future.result()
-    emit(event="result", goal_status=res.status, result=plain(res.result.result),
-         executed_points=[list(p.positions) for p in res.result.executed.points],
-         joint_names=list(res.result.executed.joint_names))
-
-
 # ---------------------------------------------------------------------------- the service
 def score_server(args) -> None:
     from drdmp_interfaces.msg import RewardTerms
@@ -344,8 +220,7 @@ def score_client(args) -> None:
         emit(event="answer", terms=plain(future.result().terms))
 
 
-ROLES = {"publish": publish, "echo": echo, "action_server": action_server,
-         "action_client": action_client, "score_server": score_server,
+ROLES = {"publish": publish, "echo": echo, "score_server": score_server,
          "score_client": score_client}
 
 
@@ -357,10 +232,6 @@ def main(argv=None) -> None:
     p.add_argument("--count", type=int, default=1)
     p.add_argument("--json", action="store_true")
     p.add_argument("--timeout", type=float, default=30.0)
-    p.add_argument("--steps", type=int, default=20)
-    p.add_argument("--step-time", type=float, default=0.05)
-    p.add_argument("--cancel-after", type=int, default=0)
-    p.add_argument("--rollout-id", default="e0002-k05")
     args = p.parse_args(argv)
     rclpy.init()
     try:

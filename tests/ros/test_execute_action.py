@@ -284,6 +284,12 @@ def test_an_invalid_goal_is_rejected_at_goal_time(stack, mean_request):
     assert not handle.accepted and res is None
     line = ex.wait_for(r"rejected ExecuteRollout goal", count=before + 2, timeout=DEADLINE)
     assert "request.f_shape" in line, line
+    nameless = request_to_msg(mean_request)
+    nameless.rollout_id = ""
+    handle, _, res, _ = client.send(nameless, ex)
+    assert not handle.accepted and res is None
+    line = ex.wait_for(r"rejected ExecuteRollout goal", count=before + 3, timeout=DEADLINE)
+    assert "request.rollout_id" in line, line
     assert ex.count(r"goal-nan|goal-shape") == 0  # neither was queued nor answered
 
 

@@ -1,6 +1,8 @@
 """drdmp_interfaces over real DDS between separate processes: every typed message published and
-received field for field, the ExecuteRollout action (goal, feedback, cancel, result) and the
-ScoreRollout service. The helper processes are tests/ros/interface_processes.py."""
+received field for field, and the ScoreRollout service (against a stand-in server: no node of
+the stack serves it yet). The helper processes are tests/ros/interface_processes.py. The
+ExecuteRollout action is tested against the executor itself and the simulator:
+tests/ros/test_execute_action.py."""
 
 from __future__ import annotations
 
@@ -23,8 +25,6 @@ pytestmark = pytest.mark.ros
 HELPER = str(Path(__file__).with_name("interface_processes.py"))
 MESSAGES = ["DmpSpec", "RolloutRequest", "RolloutResult", "ScoreRequest", "RewardTerms",
             "UpdateInfo", "LearnerProgress", "LearnerSettings"]
-# GoalStatus values of action_msgs (fixed by the ROS 2 action design)
-SUCCEEDED, CANCELED = 4, 5
 
 
 def _start(*args: str) -> subprocess.Popen:
@@ -120,61 +120,6 @@ def test_constants_of_the_status_fields():
     # the JSON documents' values (docs/ros_stack.md), so conversions keep their meaning
     assert out.stdout.split() == ["done", "rejected", "failed", "scored", "timeout",
                                   "planning", "waiting", "moving", "stopping"]
-
-
-def test_action_goal_feedback_and_result():
-    code, ev, log, server_ev = _serve_and_call(
-        ["action_server", "--steps", "12", "--step-time", "0.05"],
-        ["action_client", "--seed", "3", "--rollout-id", "e0001-k04"])
-    assert code == 0, log
-    sent = next(e["request"] for e in ev if e["event"] == "sending")
-    feedback = [e for e in ev if e["event"] == "feedback"]
-    result = next(e for e in ev if e["event"] == "result")
-    assert result["goal_status"] == SUCCEEDED
-    res = result["result"]
-    assert res["status"] == "done" and res["reason"] == ""
-    # identity copied from the goal, and the goal's arrays reached the server exactly
-    for key in ("session_id", "request_digest", "attempt"):
-        assert res[key] == sent[key]
-    assert res["rollout_id"] == "e0001-k04"
-    assert res["acc_t"] == sent["params"]
-    # feedback: the motion's progress, in order, for this goal, up to the end
-    fractions = [f["fraction"] for f in feedback]
-    assert len(fractions) >= 1 and fractions == sorted(fractions)
-    assert fractions[-1] == 1.0
-    assert all(f["rollout_id"] == "e0001-k04" for f in feedback)
-    # the executed trajectory: every step of the motion, the last one at the last feedback
-    assert len(result["executed_points"]) == 12
-    assert result["executed_points"][-1] == feedback[-1]["positions"]
-    assert result["joint_names"] == ["j0", "j1", "j2"]
-    assert any(e["event"] == "done" for e in server_ev)
-
-
-def test_action_cancel_stops_the_motion():
-    code, ev, log, server_ev = _serve_and_call(
-        ["action_server", "--steps", "400", "--step-time", "0.05"],
-        ["action_client", "--cancel-after", "3", "--timeout", "60"])
-    assert code == 0, log
-    result = next(e for e in ev if e["event"] == "result")
-    assert result["goal_status"] == CANCELED
-    assert result["result"]["status"] == "failed"
-    assert result["result"]["reason"] == "cancelled"
-    assert next(e for e in ev if e["event"] == "cancel_response")["goals_canceling"] == 1
-    stopped = next(e for e in server_ev if e["event"] == "stopped")
-    # stopped soon after the cancel, far from the 400 steps of the whole motion
-    assert 3 <= stopped["step"] < 400
-    assert len(result["executed_points"]) == stopped["step"]
-    assert not any(e["event"] == "done" for e in server_ev)
-    stages = [e["stage"] for e in ev if e["event"] == "feedback"]
-    assert "moving" in stages
-
-
-def test_action_goal_without_rollout_id_is_rejected():
-    code, ev, log, server_ev = _serve_and_call(["action_server"],
-                                               ["action_client", "--rollout-id", ""])
-    assert code == 0, log
-    assert any(e["event"] == "rejected" for e in ev)
-    assert {"event": "goal", "rollout_id": "", "accepted": False} in server_ev
 
 
 def test_score_service_round_trip():
