@@ -143,6 +143,7 @@ class RolloutAction:
 
     async def _execute(self, handle):
         result = self.Action.Result()
+        goal = None
         try:
             req = msg_to_request(handle.request.request)  # converted at goal time already
             goal = _Goal(handle, req)
@@ -152,6 +153,8 @@ class RolloutAction:
             self.node.tick()
             status, result = await goal.future
         except Exception as exc:  # never leave a goal without an answer
+            if goal is not None and self.goals.pop(id(goal.req), None) is not None:
+                self.node.queue[:] = [e for e in self.node.queue if e[1] is not goal.req]
             self.node.errors += 1
             self.node.get_logger().error(f"ExecuteRollout: unexpected {type(exc).__name__}: "
                                          f"{exc}")

@@ -140,3 +140,11 @@ def in_process_session(rollouts: int, seed: int = 0, method: str = "idr"):
     learner = make_cloth_learner(task, method=method, rollouts=rollouts, reuse=1, seed=seed,
                                  epsilon=params.get("epsilon", 0.5))
     return task, LearningSession(learner, None, feasible=feasible)
+
+
+def stop_cleanly(nodes: dict[str, NodeProcess]) -> None:
+    """Stop every node (SIGINT); assert that each exited with code 0 and printed no traceback."""
+    codes = {name: n.stop() for name, n in nodes.items()}
+    assert codes == dict.fromkeys(nodes, 0), codes
+    for n in nodes.values():
+        assert "Traceback" not in n.output, n.output[-3000:]

@@ -18,7 +18,7 @@ import math
 import numpy as np
 import pytest
 from ros_client import DEADLINE, RosClient
-from stack_processes import NodeProcess
+from stack_processes import NodeProcess, stop_cleanly
 
 from drdmp_ros._env import ensure_ros_environment
 
@@ -154,10 +154,7 @@ def stack(tmp_path_factory):
         yield client, nodes
     finally:
         client.close()
-        codes = {name: n.stop() for name, n in nodes.items()}
-    assert codes == {"sim_backend": 0, "executor": 0}, codes
-    for n in nodes.values():
-        assert "Traceback" not in n.output, n.output[-3000:]
+        stop_cleanly(nodes)
 
 
 def _reset(client):
@@ -217,6 +214,8 @@ def test_a_goal_is_executed_with_feedback_and_result(stack, done_goal):
     # (the simulator starts a trajectory at its stamp, or on arrival if that is later)
     assert stamp_to_ns(ex.points[-1].time_from_start) >= result.total_ns
     assert np.array_equal(moving[-1].positions, ex.points[-1].positions)
+    # one episode (its line is logged after the last joint state went out)
+    nodes["sim_backend"].wait_for(r"episode \d+:", timeout=DEADLINE)
     assert nodes["sim_backend"].count(r"episode \d+:") == 1
 
 
