@@ -179,6 +179,8 @@ def done_goal(stack, mean_request):
     # feedback and result travel apart: the last moving feedback may come after the result
     client.spin_until(lambda: any(f.fraction == 1.0 for f in feedback), "the last feedback",
                       node=nodes["executor"])
+    # its episode line is logged after the last joint state went out
+    nodes["sim_backend"].wait_for(r"episode \d+:", timeout=DEADLINE)
     return req, feedback, res
 
 
@@ -214,8 +216,6 @@ def test_a_goal_is_executed_with_feedback_and_result(stack, done_goal):
     # (the simulator starts a trajectory at its stamp, or on arrival if that is later)
     assert stamp_to_ns(ex.points[-1].time_from_start) >= result.total_ns
     assert np.array_equal(moving[-1].positions, ex.points[-1].positions)
-    # one episode (its line is logged after the last joint state went out)
-    nodes["sim_backend"].wait_for(r"episode \d+:", timeout=DEADLINE)
     assert nodes["sim_backend"].count(r"episode \d+:") == 1
 
 
