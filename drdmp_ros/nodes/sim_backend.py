@@ -334,7 +334,7 @@ class SimBackend(Node):
             self._set_time(begin)
             self._rate = self.rt_factor
             self.playback = {
-                "start": begin, "stamp": start, "total": total, "next": 0,
+                "start": begin, "stamp": stamp, "total": total, "next": 0,
                 "states": [(begin + o, q.copy(), qd.copy()) for o, q, qd in motion],
                 "done": lambda: self._episode_done(ep, begin, total, t.size, wall)}
             return

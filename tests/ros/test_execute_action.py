@@ -225,6 +225,7 @@ def test_cancel_while_moving_holds_the_arms(stack, mean_request, done_goal):
     _reset(client)
     goal_end = np.array(done_goal[2].result.executed.points[-1].positions)
     episodes = sim.count(r"episode \d+:")
+    held_before = sim.count(r"hold for \w+:")
     sent = {arm: len(v) for arm, v in client.sent.items()}
     req = dataclasses.replace(mean_request, rollout_id="goal-cancel")
     _, feedback, res, trigger = client.send(
@@ -244,7 +245,9 @@ def test_cancel_while_moving_holds_the_arms(stack, mean_request, done_goal):
         assert stamp_to_ns(hold.points[0].time_from_start) == 0
         assert list(hold.points[0].velocities) == [0.0] * 7
         holds.update(zip(hold.joint_names, hold.points[0].positions, strict=True))
-    sim.wait_for(r"hold for \w+: the rollout stops", timeout=DEADLINE)
+    # the first hold stops the playback (both arms), the second holds the other arm
+    sim.wait_for(r"hold for \w+:", count=held_before + 2, timeout=DEADLINE)
+    assert sim.count(r"hold for \w+: the rollout stops") == 1
     # the arms stay where they were held: a second of idle joint states, all at the hold
     n0 = len(client.states)
     client.spin_until(lambda: len(client.states) >= n0 + 20, "idle joint states",
@@ -332,3 +335,40 @@ def test_a_goal_waits_for_the_topic_request_being_executed(stack, mean_request):
     assert res.status == ABORTED and second.status == "failed", second
     assert "not at the trajectory's start" in second.reason, second.reason
     assert len(client.sent["left_wam"]) == n_sent + 1  # the goal sent nothing
+
+
+def test_the_simulator_holds_on_a_one_point_trajectory_as_jazzy_s_controller(stack, task):
+    """Sent straight to the simulator: an empty trajectory is refused with the controller's
+    text (and nothing changes), a one-point trajectory at time 0 farther than the start
+    tolerance is refused, one at the arm's position holds it there; nothing moves."""
+    from drdmp_ros.nodes._rollout_action import hold_trajectory
+
+    client, nodes = stack
+    sim = nodes["sim_backend"]
+    _reset(client)
+    pub = client.node.create_publisher(JointTrajectory, TOPIC.format(arm="left_wam"), 10)
+    client.spin_until(lambda: pub.get_subscription_count() > 0, "the simulator's subscription")
+    episodes = sim.count(r"episode \d+:")
+    arm = task.scene.arm("left_wam")
+    names = [task.scene.joint_names[i] for i in arm.q_idx]
+    q0 = task.start_configuration()[arm.q_idx]
+    refused = sim.count(r"rejected trajectory for left_wam: Empty trajectory received\.")
+    pub.publish(JointTrajectory(joint_names=names))
+    sim.wait_for(r"rejected trajectory for left_wam: Empty trajectory received\.",
+                 count=refused + 1, timeout=DEADLINE)
+    far = sim.count(r"rejected hold for left_wam: State tolerances failed")
+    pub.publish(hold_trajectory(names, q0 + 0.2 * (np.arange(7) == 3)))
+    line = sim.wait_for(r"rejected hold for left_wam: State tolerances failed", count=far + 1,
+                        timeout=DEADLINE)
+    assert "left_wam_j4" in line, line
+    holds = sim.count(r"hold for left_wam: the arm holds its position")
+    pub.publish(hold_trajectory(names, q0 + 0.01))
+    sim.wait_for(r"hold for left_wam: the arm holds its position", count=holds + 1,
+                 timeout=DEADLINE)
+    n0 = len(client.states)
+    client.spin_until(lambda: len(client.states) >= n0 + 5, "joint states", node=sim)
+    q = client.states[-1][1]
+    idx = [client.names.index(n) for n in names]
+    np.testing.assert_array_equal(q[idx], q0 + 0.01)  # held where it was told, within 0.05
+    assert sim.count(r"episode \d+:") == episodes
+    client.node.destroy_publisher(pub)
