@@ -372,3 +372,35 @@ def test_the_simulator_holds_on_a_one_point_trajectory_as_jazzy_s_controller(sta
     np.testing.assert_array_equal(q[idx], q0 + 0.01)  # held where it was told, within 0.05
     assert sim.count(r"episode \d+:") == episodes
     client.node.destroy_publisher(pub)
+
+
+def test_the_action_follows_the_node_s_namespace():
+    """``~/execute_rollout`` is relative: an executor under /cell_a serves
+    /cell_a/executor/execute_rollout (and not the un-namespaced name)."""
+    import signal
+    import subprocess
+    import sys
+
+    from drdmp_interfaces.action import ExecuteRollout
+
+    from drdmp_ros._stack import node_environment
+
+    proc = subprocess.Popen([sys.executable, "-u", "-m", "drdmp_ros.nodes.executor", "--ros-args",
+                             "-r", "__ns:=/cell_a"], env=node_environment(),
+                            stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    client = RosClient()
+    try:
+        inside = ActionClient(client.node, ExecuteRollout, "/cell_a/executor/execute_rollout")
+        client.spin_until(lambda: inside.server_is_ready() or proc.poll() is not None,
+                          "the namespaced action server")
+        assert proc.poll() is None and inside.server_is_ready()
+        client.spin_until(lambda: ("executor", "/cell_a") in
+                          client.node.get_node_names_and_namespaces(), "the node in the graph")
+        names = dict(client.node.get_service_names_and_types_by_node("executor", "/cell_a"))
+        assert "/cell_a/executor/execute_rollout/_action/send_goal" in names
+        assert all(n.startswith("/cell_a/executor/") for n in names), sorted(names)
+    finally:
+        client.close()
+        proc.send_signal(signal.SIGINT)
+        out, _ = proc.communicate(timeout=60)
+    assert proc.returncode == 0 and "Traceback" not in out, out[-3000:]
