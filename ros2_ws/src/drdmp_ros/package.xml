@@ -11,6 +11,7 @@
        with the imports of drdmp_ros/ and launch/ (and checks the keys against a list verified
        in rosdistro's jazzy/distribution.yaml and rosdep/*.yaml). -->
   <exec_depend>drdmp_core</exec_depend>
+  <exec_depend>drdmp_interfaces</exec_depend>
   <exec_depend>rclpy</exec_depend>
   <exec_depend>rcl_interfaces</exec_depend>
   <exec_depend>builtin_interfaces</exec_depend>
