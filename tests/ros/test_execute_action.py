@@ -225,7 +225,8 @@ def test_cancel_while_moving_holds_the_arms(stack, mean_request, done_goal):
     _reset(client)
     goal_end = np.array(done_goal[2].result.executed.points[-1].positions)
     episodes = sim.count(r"episode \d+:")
-    held_before = sim.count(r"hold for \w+:")
+    held_before = sim.count(r"\]: hold for \w+:")
+    refused_before = sim.count(r"rejected hold")
     sent = {arm: len(v) for arm, v in client.sent.items()}
     req = dataclasses.replace(mean_request, rollout_id="goal-cancel")
     _, feedback, res, trigger = client.send(
@@ -246,14 +247,16 @@ def test_cancel_while_moving_holds_the_arms(stack, mean_request, done_goal):
         assert list(hold.points[0].velocities) == [0.0] * 7
         holds.update(zip(hold.joint_names, hold.points[0].positions, strict=True))
     # the first hold stops the playback (both arms), the second holds the other arm
-    sim.wait_for(r"hold for \w+:", count=held_before + 2, timeout=DEADLINE)
+    sim.wait_for(r"\]: hold for \w+:", count=held_before + 2, timeout=DEADLINE)
     assert sim.count(r"hold for \w+: the rollout stops") == 1
-    # the arms stay where they were held: a second of idle joint states, all at the hold
+    assert sim.count(r"rejected hold") == refused_before
+    # the arms stay where they were held: idle joint states, the last ten all at the hold
+    # (the first ones may have left the simulator before the second hold arrived)
     n0 = len(client.states)
     client.spin_until(lambda: len(client.states) >= n0 + 20, "idle joint states",
                       node=sim)
     held = np.array([holds[n] for n in client.names])
-    for _, q in client.states[n0:]:
+    for _, q in client.states[-10:]:
         assert np.array_equal(q, held)
     # ... half-way: away from the goal the whole motion reaches
     assert np.abs(held - goal_end).max() > 0.05, np.abs(held - goal_end).max()
