@@ -307,7 +307,15 @@ def _report_incomplete(requests, rewards, rollouts: int, complete: int, report: 
 
 
 def learn_from_bag(bag_dir, overrides: dict | None = None, *, progress=None) -> dict:
-    """Rerun the recorded updates (module docstring); return the results dictionary."""
+    """Rerun the recorded updates (module docstring); return the results dictionary.
+
+    The demonstration and the replay run with BLAS and OpenMP on one thread
+    (:func:`drdmp_core.experiments.one_blas_thread`), as the nodes that recorded the bag do
+    (:data:`drdmp_ros._stack.NODE_THREADS`): the last bits of a multi-threaded BLAS result
+    differ, and a feasibility decision on such a sample can flip (another sample redrawn), so
+    the rebuilt samples would not be the recorded ones.
+    """
+    from drdmp_core.experiments import one_blas_thread
     from drdmp_core.tasks import ClothFoldTask, ClothTaskConfig, FoldScript
 
     t0 = time.perf_counter()
@@ -320,9 +328,10 @@ def learn_from_bag(bag_dir, overrides: dict | None = None, *, progress=None) -> 
                                for k, v in script.items()}) if script else FoldScript()
     except (AttributeError, TypeError, ValueError) as exc:
         raise ValueError(f"{bag_dir}: /learner/settings: fold_script: {exc}") from None
-    task = ClothFoldTask(ClothTaskConfig(script=script))
-    out = relearn(rec["settings"], rec["epochs"], task, overrides=overrides,
-                  policy=rec["policy"], progress=progress)
+    with one_blas_thread():
+        task = ClothFoldTask(ClothTaskConfig(script=script))
+        out = relearn(rec["settings"], rec["epochs"], task, overrides=overrides,
+                      policy=rec["policy"], progress=progress)
     return {"task": "cloth", "source": "bag", "bag": str(bag_dir), **out,
             "bag_report": rec["report"], "bag_report_lines": rec["report_lines"],
             "wall_s": time.perf_counter() - t0}

@@ -277,3 +277,21 @@ def test_a_typed_bag_replays_where_the_interfaces_are_not_installed(tmp_path):
     out = json.loads((tmp_path / "replay.json").read_text())
     check_replay(out, rec.session)
     assert out["bag_report"]["skipped_messages"] == []
+
+
+@pytest.mark.parametrize("threads", [None, "2"])
+def test_the_stack_bag_replays_whatever_the_blas_threads_of_the_shell(tmp_path, threads):
+    """The bug: without OPENBLAS_NUM_THREADS=1, ``drdmp learn --from-bag`` on the stack's bag
+    failed ("the rebuilt learner's samples differ", max 282: multi-threaded BLAS changed the
+    last bits of a sample and the feasibility check redrew another). The nodes run BLAS on one
+    thread (drdmp_ros._stack.NODE_THREADS); the replay now does so itself."""
+    env = {k: v for k, v in ros_environment().items()
+           if k not in ("OPENBLAS_NUM_THREADS", "OMP_NUM_THREADS", "MKL_NUM_THREADS")}
+    if threads is not None:
+        env["OPENBLAS_NUM_THREADS"] = env["OMP_NUM_THREADS"] = threads
+    res = subprocess.run([*DRDMP, "learn", "--from-bag", str(FIXTURE), "--out",
+                          str(tmp_path / "replay.json")], capture_output=True, text=True,
+                         env=env, timeout=300)
+    assert res.returncode == 0, res.stderr
+    out = json.loads((tmp_path / "replay.json").read_text())
+    assert out["mode"] == "replay" and out["policy_max_abs_diff"] == [0.0, 0.0]
