@@ -41,7 +41,7 @@ def read_run(bag_dir) -> dict:
     from drdmp_core import parse_reward_terms
     from drdmp_ros._images import image_to_array
     from drdmp_ros._msgs import multiarray_to_array, stamp_to_ns
-    from drdmp_ros._wire import msg_to_reward_terms
+    from drdmp_ros._wire import msg_to_reward_terms, progress_record
     from drdmp_ros.bag import BagReader
 
     run = {"rollouts": {}, "updates": {}, "omega": None, "images": {}, "rewards": {},
@@ -50,7 +50,7 @@ def read_run(bag_dir) -> dict:
         for m in bag.messages(["/learner/progress", "/learner/omega", "/vision_reward/reward",
                                "/camera/color/image_raw", *ARM_TOPICS]):
             if m.topic == "/learner/progress":
-                obj = json.loads(m.msg.data)
+                obj = progress_record(m.msg)  # LearnerProgress (JSON: bags of earlier versions)
                 if "rollout_id" in obj and "return" in obj:  # a recorded rollout
                     run["rollouts"].setdefault(obj["rollout_id"], obj)
                     if "update_info" in obj:

@@ -49,11 +49,13 @@ from drdmp_core import (
 __all__ = ["learn_from_bag", "read_session"]
 
 # the keys of /learner/settings that are the node's, not the learner's
-_MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script")
+_MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script", "session_id")
 REQUEST, OUTCOME, PROGRESS, SETTINGS = ("/learner/rollout_request", "/learner/rollout_outcome",
                                         "/learner/progress", "/learner/settings")
 _STRING = "std_msgs/msg/String"
 _REQUEST_MSG = "drdmp_interfaces/msg/RolloutRequest"
+_PROGRESS_MSG, _SETTINGS_MSG = ("drdmp_interfaces/msg/LearnerProgress",
+                                "drdmp_interfaces/msg/LearnerSettings")
 
 
 def _stack_namespace(topics, bag_dir) -> str:
@@ -102,6 +104,19 @@ def _typed_request(msg):
         return msg_to_request(msg)
     except (ValueError, TypeError, AttributeError) as exc:
         raise _Skip("invalid request", str(exc)[:120]) from None
+
+
+def _typed_record(msg, name: str) -> dict:
+    """A recorded LearnerProgress or LearnerSettings -> the dictionary form of the JSON
+    messages of older bags (:func:`drdmp_ros._wire.progress_record`,
+    :func:`drdmp_ros._wire.settings_record`)."""
+    from drdmp_ros._wire import progress_record, settings_record
+
+    try:
+        return (progress_record if name == PROGRESS else settings_record)(msg)
+    except (ValueError, TypeError, AttributeError) as exc:
+        what = "progress" if name == PROGRESS else "settings"
+        raise _Skip(f"invalid {what}", str(exc)[:120]) from None
 
 
 def _rewards(value, what: str) -> np.ndarray:
@@ -203,7 +218,10 @@ def read_session(bag_dir) -> dict:
                     by_sha[req.sha256] = req
                     by_id[req.rollout_id][dataclasses.replace(req, attempt=0).sha256] = req
                     continue
-                obj, text = _json_object(m)
+                if (name, m.type) in ((PROGRESS, _PROGRESS_MSG), (SETTINGS, _SETTINGS_MSG)):
+                    obj = _typed_record(m.msg, name)  # bags of typed messages (issue 15)
+                else:
+                    obj, text = _json_object(m)
                 if name == REQUEST:
                     try:
                         req = parse_request(obj)

@@ -27,8 +27,10 @@ only while paused).
 Topics: ``~/rollout_request`` (drdmp_interfaces/msg/RolloutRequest, latched),
 ``~/score_request`` (drdmp_interfaces/msg/ScoreRequest); it listens to ``result_topic``
 (drdmp_interfaces/msg/RolloutResult) and ``reward_topic`` (drdmp_interfaces/msg/RewardTerms)
-(docs/ros_stack.md; conversions: :mod:`drdmp_ros._wire`); ``~/progress`` (JSON in
-std_msgs/String after every rollout); ``~/policy_mean`` and ``~/omega`` (std_msgs/Float64MultiArray,
+(docs/ros_stack.md; conversions: :mod:`drdmp_ros._wire`); ``~/progress``
+(drdmp_interfaces/msg/LearnerProgress after every recorded rollout, every replaced sample and
+at the end), ``~/settings`` (drdmp_interfaces/msg/LearnerSettings with the demonstration,
+latched); ``~/policy_mean`` and ``~/omega`` (std_msgs/Float64MultiArray,
 latched, at start and after every update).
 
 The method's settings are ROS parameters, a :class:`drdmp_core.LearnerSettings` validated
@@ -57,6 +59,8 @@ import sys
 import time
 
 import numpy as np
+from drdmp_interfaces.msg import LearnerProgress as ProgressMsg
+from drdmp_interfaces.msg import LearnerSettings as SettingsMsg
 from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
 from drdmp_interfaces.msg import RolloutRequest as RequestMsg
 from drdmp_interfaces.msg import RolloutResult as ResultMsg
@@ -85,13 +89,15 @@ from drdmp_core.tasks import (
     rejected_rewards,
     rollout_rewards,
 )
-from drdmp_ros._msgs import array_to_multiarray, json_message
+from drdmp_ros._msgs import array_to_multiarray
 from drdmp_ros._qos import LATCHED, RELIABLE
 from drdmp_ros._wire import (
     msg_to_result,
     msg_to_reward_terms,
+    progress_to_msg,
     request_to_msg,
     score_request_to_msg,
+    settings_to_msg,
 )
 from drdmp_ros.bag import message_sha256
 from drdmp_ros.nodes._limits import declare_execution
@@ -164,10 +170,10 @@ class LearnerNode(Node):
 
         self.pub_request = self.create_publisher(RequestMsg, "~/rollout_request", LATCHED)
         self.pub_score = self.create_publisher(ScoreRequestMsg, "~/score_request", RELIABLE)
-        self.pub_progress = self.create_publisher(String, "~/progress", RELIABLE)
+        self.pub_progress = self.create_publisher(ProgressMsg, "~/progress", RELIABLE)
         self.pub_mean = self.create_publisher(Float64MultiArray, "~/policy_mean", LATCHED)
         self.pub_omega = self.create_publisher(Float64MultiArray, "~/omega", LATCHED)
-        self.pub_settings = self.create_publisher(String, "~/settings", LATCHED)
+        self.pub_settings = self.create_publisher(SettingsMsg, "~/settings", LATCHED)
         self.create_subscription(ResultMsg, result_topic, guarded(self)(self.on_result),
                                  RELIABLE)
         self.create_subscription(RewardTermsMsg, reward_topic, guarded(self)(self.on_reward),
@@ -373,9 +379,9 @@ class LearnerNode(Node):
                                       f"a new sample of the same distribution instead (attempt "
                                       f"{f['req'].attempt}, replacement {n} of at most "
                                       f"{self.max_replacements})")
-            self.pub_progress.publish(json_message({
+            self._publish_progress({
                 "event": "replaced", "rollout_id": rid, "update": self.session.epoch,
-                "reason": res.reason, "replaced": n, "attempt": f["req"].attempt}))
+                "reason": res.reason, "replaced": n, "attempt": f["req"].attempt})
             self.tick()
         elif res.status == "rejected":
             self.get_logger().warning(f"{rid} rejected by the executor: {res.reason}; replaced "
@@ -459,7 +465,7 @@ class LearnerNode(Node):
                 f"executor")
             if self.stop_after_epoch is not None and self.session.epoch >= self.stop_after_epoch:
                 self.running, self.stop_after_epoch = False, None
-        self.pub_progress.publish(json_message(prog))
+        self._publish_progress(prog)
         self.tick()  # start the next rollout now rather than at the next timer tick
 
     # ------------------------------------------------------------------ integrity (issue 14)
@@ -583,11 +589,15 @@ class LearnerNode(Node):
 
     def _publish_settings(self) -> None:
         """The session's settings, latched: what ``drdmp learn --from-bag`` rebuilds it from."""
-        self.pub_settings.publish(json_message({"task": "cloth", **self.settings.to_dict(),
-                                                "fold_script": dataclasses.asdict(
-                                                    self.task.config.script),
-                                                "reject_penalty": self.penalty,
-                                                "update": self.session.epoch}))
+        self.pub_settings.publish(settings_to_msg(
+            self.settings, fold_script=self.task.config.script, task="cloth",
+            reject_penalty=self.penalty, update=self.session.epoch,
+            session_id=self.session.session_id))
+
+    def _publish_progress(self, record: dict) -> None:
+        """A progress record (:func:`drdmp_ros._wire.msg_to_progress` names its three forms)
+        as a LearnerProgress message."""
+        self.pub_progress.publish(progress_to_msg(record, self.session.session_id))
 
     def _publish_policy(self) -> None:
         lr = self.session.learner
@@ -599,8 +609,7 @@ class LearnerNode(Node):
         if self.running:
             self.running = False
             self.get_logger().info(f"finished {self.session.epoch} updates")
-            self.pub_progress.publish(json_message({"finished": True,
-                                                    "update": self.session.epoch}))
+            self._publish_progress({"finished": True, "update": self.session.epoch})
         if self.exit_when_done:
             self.exit_code = 0
 

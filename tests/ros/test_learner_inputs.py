@@ -8,24 +8,24 @@ status)."""
 
 from __future__ import annotations
 
-import json
 import math
 import re
 import subprocess
 
 import numpy as np
 import pytest
+from drdmp_interfaces.msg import LearnerProgress as ProgressMsg
 from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
 from drdmp_interfaces.msg import RolloutRequest as RequestMsg
 from drdmp_interfaces.msg import RolloutResult as ResultMsg
 from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
 from ros_client import DEADLINE, RosClient
 from stack_processes import NodeProcess
-from std_msgs.msg import String
 
 from drdmp_core import RewardTerms, RolloutResult
 from drdmp_ros._qos import LATCHED, RELIABLE
 from drdmp_ros._wire import (
+    msg_to_progress,
     msg_to_request,
     msg_to_score_request,
     result_to_msg,
@@ -50,8 +50,8 @@ class FakeStack(RosClient):
                               lambda m: self.requests.append(msg_to_request(m)), LATCHED)
         n.create_subscription(ScoreRequestMsg, "/learner/score_request", self._on_score,
                               RELIABLE)
-        n.create_subscription(String, "/learner/progress",
-                              lambda m: self.progress.append(m.data), RELIABLE)
+        n.create_subscription(ProgressMsg, "/learner/progress",
+                              lambda m: self.progress.append(msg_to_progress(m)), RELIABLE)
         self.result = n.create_publisher(ResultMsg, "/executor/rollout_result", RELIABLE)
         self.reward = n.create_publisher(RewardTermsMsg, "/vision_reward/reward", RELIABLE)
 
@@ -130,7 +130,7 @@ def test_malformed_answers_are_refused_on_arrival_and_the_rollout_is_retried(tmp
         assert fake.progress == []
         fake.reward.publish(reward_terms_to_msg(terms))
         fake.spin_until(lambda: fake.progress, "the recorded rollout", node=learner)
-        prog = json.loads(fake.progress[0])
+        prog = fake.progress[0]
         assert prog["rollout_id"] == RID and prog["received"] == 1
         # Eq. 29: -R_acc per step, -(R_color + R_depth) at the last step
         assert prog["return"] == pytest.approx(-(acc.sum() + 0.375), rel=1e-12)

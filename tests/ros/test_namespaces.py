@@ -103,6 +103,7 @@ def test_two_namespaced_stacks_on_one_domain_learn_what_each_learns_alone(tmp_pa
         assert f"[stack] namespace /{name} (clock /{name}/clock)" in out
         assert "learner exited with code 0" in out
 
+    from drdmp_ros._wire import msg_to_settings
     from drdmp_ros.bag import BagReader
 
     requests = {}
@@ -121,8 +122,8 @@ def test_two_namespaced_stacks_on_one_domain_learn_what_each_learns_alone(tmp_pa
         by_topic: dict[str, list] = {}
         for m in msgs:
             by_topic.setdefault(m.topic, []).append(m.msg)
-        settings = [json.loads(m.data) for m in by_topic[f"/{name}/learner/settings"]]
-        assert {s["seed"] for s in settings} == {SEEDS[name]}
+        settings = [msg_to_settings(m) for m in by_topic[f"/{name}/learner/settings"]]
+        assert {s["settings"].seed for s in settings} == {SEEDS[name]}
         recorded = by_topic[f"/{name}/learner/rollout_request"]  # drdmp_interfaces messages
         requests[name] = {m.request_digest for m in recorded}
         assert len({m.rollout_id for m in recorded}) >= K

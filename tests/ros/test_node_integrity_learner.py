@@ -108,7 +108,7 @@ def test_answers_that_do_not_name_the_request_in_flight_are_refused(tmp_path):
         assert fake.progress == []
         fake.reward.publish(reward_terms_to_msg(terms))
         fake.spin_until(lambda: fake.progress, "the recorded rollout", node=learner)
-        prog = json.loads(fake.progress[0])
+        prog = fake.progress[0]
         assert prog["rollout_id"] == RID and prog["R_color"] == 0.25
         assert prog["return"] == pytest.approx(-(acc.sum() + 0.375), rel=1e-12)
         fake.spin_until(lambda: fake.asked("e0000-k01") >= 1, "the next rollout", node=learner)

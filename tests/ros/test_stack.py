@@ -289,13 +289,15 @@ def test_main_job_drdmp_demo_writes_summary_bag_checkpoint_and_plots(tmp_path):
         assert key in summary, key
     assert summary["updates"] == 2 and summary["rollouts_per_update"] == [3, 3]
     assert summary["wall_s"] > 0
+    from drdmp_ros._wire import msg_to_progress
     from drdmp_ros.bag import BagReader
 
     progress, commanded, executed = [], [], []
     with BagReader(out / "bag") as bag:
         for m in bag.messages():
             if m.topic == "/learner/progress":
-                progress.append(json.loads(m.msg.data))
+                assert m.type == "drdmp_interfaces/msg/LearnerProgress"
+                progress.append(msg_to_progress(m.msg))
             elif m.topic.endswith("/joint_trajectory_controller/joint_trajectory"):
                 commanded.append(m.msg)
             elif m.topic == "/executor/executed_trajectory":

@@ -17,7 +17,6 @@ command line).
 
 from __future__ import annotations
 
-import json
 import os
 import signal
 import subprocess
@@ -152,6 +151,7 @@ def test_the_readme_stack_example_runs_right_after_a_demo(tmp_path):
     ensure_ros_environment()
     from std_msgs.msg import String
 
+    from drdmp_ros._wire import msg_to_progress
     from drdmp_ros.bag import BagReader, BagWriter
 
     with BagWriter(tmp_path / "drdmp_run" / "bag") as bag:  # what `make demo` leaves
@@ -167,7 +167,7 @@ def test_the_readme_stack_example_runs_right_after_a_demo(tmp_path):
     runs = sorted((tmp_path / "drdmp_runs").iterdir())
     assert len(runs) == 1 and runs[0].name.startswith("sim_learning-")
     assert f"[stack] run directory {runs[0]}" in cmd.output
-    progress = [json.loads(m.msg.data) for m in
+    progress = [msg_to_progress(m.msg) for m in
                 BagReader(runs[0] / "bag").messages("/learner/progress")]
     assert {p["rollout_id"] for p in progress if "rollout_id" in p} == {"e0000-k00",
                                                                        "e0000-k01"}

@@ -12,6 +12,7 @@ find_package(action_msgs REQUIRED)
 
 rosidl_generate_interfaces(${PROJECT_NAME}
   "msg/DmpSpec.msg"
+  "msg/FoldScript.msg"
   "msg/RolloutRequest.msg"
   "msg/RolloutResult.msg"
   "msg/ScoreRequest.msg"
