@@ -442,7 +442,7 @@ def progress_to_msg(record: dict, session_id: str = ""):
         m.rollout_id, m.reason = record["rollout_id"], record.get("reason", "")
         m.replaced = int(record["replaced"])
         if kind == "replaced":
-            m.attempt = int(record["attempt"])
+            m.attempt, m.reason = int(record["attempt"]), record["reason"]
             return m
         m.status, m.rollout_return = record["status"], float(record["return"])
         m.r_t = np.asarray(record["r_t"], dtype=np.float64).tolist()

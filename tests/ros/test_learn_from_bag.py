@@ -30,9 +30,9 @@ ensure_ros_environment()
 from std_msgs.msg import Float64MultiArray, String  # noqa: E402
 
 from drdmp_core import LearnerSettings, LearningSession, dumps  # noqa: E402
-from drdmp_core.tasks import ClothFoldTask  # noqa: E402
+from drdmp_core.tasks import ClothFoldTask, FoldScript  # noqa: E402
 from drdmp_ros._offline import learn_from_bag  # noqa: E402
-from drdmp_ros._wire import request_to_msg  # noqa: E402
+from drdmp_ros._wire import progress_to_msg, request_to_msg, settings_to_msg  # noqa: E402
 from drdmp_ros.bag import BagWriter  # noqa: E402
 
 pytestmark = pytest.mark.ros
@@ -50,24 +50,27 @@ class SessionBag:
     """A recorded session: what the stack's recorder writes of the learner's topics."""
 
     def __init__(self, path, *, outcomes: bool = True, forge=None, typed: bool = False):
-        """``typed``: the requests as drdmp_interfaces/msg/RolloutRequest (what the learner
-        publishes since issue 15), else as JSON in std_msgs/String (bags of earlier
-        versions)."""
+        """``typed``: the requests, progress and settings as drdmp_interfaces/msg/
+        RolloutRequest, LearnerProgress and LearnerSettings (what the learner publishes since
+        issue 15), else as JSON in std_msgs/String (bags of earlier versions)."""
         self.path = path
         self.session = LearningSession(SETTINGS.make_learner(ClothFoldTask()), None)
         self.t = 10**18
         rng = np.random.default_rng(3)
         with BagWriter(path, chunk_size=20_000, max_chunk_interval=0) as self.bag:
-            self.put("/learner/settings", dumps({"task": "cloth", **SETTINGS.to_dict(),
-                                                 "reject_penalty": 10.0, "update": 0}))
+            if typed:
+                self.typed("/learner/settings", settings_to_msg(
+                    SETTINGS, fold_script=FoldScript(), reject_penalty=10.0, update=0))
+            else:
+                self.put("/learner/settings", dumps({"task": "cloth", **SETTINGS.to_dict(),
+                                                     "reject_penalty": 10.0, "update": 0}))
             while self.session.epoch < UPDATES:
                 req = self.session.next_request()
                 r_t = -rng.uniform(0.0, 0.01, req.dmp.n_steps)
                 if forge is not None:
                     forge(self, req, r_t)
                 if typed:
-                    self.bag.write("/learner/rollout_request", request_to_msg(req), self.t)
-                    self.t += 10**6
+                    self.typed("/learner/rollout_request", request_to_msg(req))
                 else:
                     self.put("/learner/rollout_request", req.to_json())
                 if outcomes:
@@ -77,7 +80,18 @@ class SessionBag:
                         "r_t": r_t, "return": float(r_t.sum())}
                 if update is not None:
                     prog.update(update_info=update, policy_mean=self.session.learner.mu_w)
-                self.put("/learner/progress", dumps(prog))
+                if typed:  # the learner node's whole record
+                    prog.update(received=self.session.received, rollouts=K,
+                                latent_dim=self.session.learner.latent_dim, status="done",
+                                R_color=0.0, R_depth=0.0, R_acc=float(-r_t.sum()),
+                                time_scale=1.0, valid=True, message="", redrawn=0, replaced=0)
+                    self.typed("/learner/progress", progress_to_msg(prog))
+                else:
+                    self.put("/learner/progress", dumps(prog))
+
+    def typed(self, topic: str, msg) -> None:
+        self.bag.write(topic, msg, self.t)
+        self.t += 10**6
 
     def put(self, topic: str, text: str) -> None:
         self.bag.write(topic, String(data=text), self.t)
@@ -233,6 +247,31 @@ def test_a_bag_of_typed_requests_replays_exactly_and_a_forged_one_is_ignored(tmp
     assert (skipped["topic"], skipped["reason"], skipped["count"]) == (
         "/learner/rollout_request", "invalid request", 1)
     assert skipped["example"].startswith("request.f_shape: expected (Nt, d) = (100, 12)")
+
+
+def test_typed_progress_and_settings_are_read_and_malformed_ones_skipped(tmp_path):
+    """The policy means compared come from the typed progress messages, the settings from the
+    typed settings message; one of each that does not convert is skipped, with its field."""
+    def forge(rec: SessionBag, req, r_t) -> None:
+        if req.rollout_id == "e0000-k01":
+            bad = progress_to_msg({"finished": True, "update": 0})
+            bad.kind = 9
+            rec.typed("/learner/progress", bad)
+            bad = settings_to_msg(SETTINGS, fold_script=FoldScript(), reject_penalty=10.0,
+                                  update=0)
+            bad.fold_script.start = [0.0, 0.0, float("nan")]
+            rec.typed("/learner/settings", bad)
+
+    rec = SessionBag(tmp_path / "bag", typed=True, forge=forge)
+    out = learn_from_bag(tmp_path / "bag")
+    check_replay(out, rec.session)  # (compares the policy means of the typed progress)
+    skipped = {(s["topic"], s["reason"]): s["example"]
+               for s in out["bag_report"]["skipped_messages"]}
+    assert skipped.keys() == {("/learner/progress", "invalid progress"),
+                              ("/learner/settings", "invalid settings")}
+    assert skipped[("/learner/progress", "invalid progress")].startswith("progress.kind")
+    assert skipped[("/learner/settings", "invalid settings")].startswith(
+        "settings.fold_script.start")
 
 
 def test_the_json_bag_of_the_previous_version_still_replays_its_updates():

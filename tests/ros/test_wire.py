@@ -4,6 +4,8 @@ with the field named."""
 
 from __future__ import annotations
 
+import dataclasses
+import json
 import math
 
 import numpy as np
@@ -128,3 +130,125 @@ def test_score_request_and_reward_terms_round_trip():
     m.r_depth = 0.5  # a timeout has no terms
     with pytest.raises(ValueError, match="R_depth"):
         _wire.msg_to_reward_terms(m)
+
+
+# ---------------------------------------------------------------------------- issue 15: learner
+@pytest.fixture(scope="module")
+def progress_records():
+    """The learner node's progress records of a real session (K = 2, one update): a done
+    rollout, a rejected one that completes the update, a replaced sample and the end."""
+    from drdmp_core import LearnerSettings, LearningSession, dumps
+    from drdmp_core.tasks import ClothFoldTask, rejected_rewards
+
+    session = LearningSession(LearnerSettings(method="idr", rollouts=2, seed=4)
+                              .make_learner(ClothFoldTask()), None)
+    rng = np.random.default_rng(8)
+    a = session.next_request()
+    r_a = -rng.uniform(0, 0.01, a.dmp.n_steps) / 3  # long decimal forms
+    info_a = {"status": "done", "R_color": 0.1 / 3, "R_depth": 0.2 / 7, "R_acc": 1 / 9,
+              "time_scale": 1.25, "valid": True, "message": "ok é"}
+    assert session.record(a.rollout_id, r_a, info_a) is None
+    b = session.next_request()
+    common = {"received": 1, "rollouts": 2, "latent_dim": session.learner.latent_dim,
+              "redrawn": 3, "replaced": 0}
+    done = {"rollout_id": a.rollout_id, "update": 0, "return": float(r_a.sum()),
+            "r_t": r_a, **common, **info_a}
+    info_b = {"status": "rejected", "reason": "right_wam_j3: 3.1x its velocity limit"}
+    update = session.record(b.rollout_id, rejected_rewards(b.dmp.n_steps, 10.0), info_b)
+    assert update is not None and set(update) >= {"redrawn", "rejected", "omega_overlap"}
+    rejected = {"rollout_id": b.rollout_id, "update": 1, "return": -10.0,
+                "r_t": rejected_rewards(b.dmp.n_steps, 10.0), **common, "received": 2,
+                "replaced": 5, **info_b, "update_info": update,
+                "policy_mean": session.learner.mu_w}
+    replaced = {"event": "replaced", "rollout_id": "e0001-k00", "update": 1,
+                "reason": "ik residual 0.02 m", "replaced": 2, "attempt": 4}
+    finished = {"finished": True, "update": 1}
+    # the JSON form (what older bags hold), for comparison: exact floats, NaN as null
+    return [(r, json.loads(dumps(r))) for r in (done, rejected, replaced, finished)]
+
+
+def test_progress_records_round_trip_exactly_for_every_kind(progress_records):
+    from drdmp_core import dumps
+
+    kinds = []
+    for record, as_json in progress_records:
+        m = _cdr(_wire.progress_to_msg(record, session_id="s-2"))
+        assert m.session_id == "s-2"
+        kinds.append(int(m.kind))
+        back = _wire.msg_to_progress(m)
+        assert json.loads(dumps(back)) == as_json  # every key, every float exactly
+        if "r_t" in record:
+            assert np.array_equal(back["r_t"], record["r_t"])
+    Msg = type(m)
+    assert kinds == [Msg.KIND_ROLLOUT, Msg.KIND_ROLLOUT, Msg.KIND_REPLACED, Msg.KIND_FINISHED]
+    record, rejected = progress_records[1]
+    m = _wire.progress_to_msg(record)
+    assert m.updated and m.update_info.rejected == rejected["update_info"]["rejected"]
+    assert math.isnan(m.r_color) and not m.valid  # no vision terms for a rejected rollout
+    # the recorded forms read alike: typed, and the JSON text of older bags
+    from std_msgs.msg import String
+
+    assert _wire.progress_record(m) == _wire.msg_to_progress(m)
+    assert _wire.progress_record(String(data=json.dumps(rejected))) == rejected
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda m: setattr(m, "kind", 7), "progress.kind"),
+    (lambda m: setattr(m, "status", "finished"), "progress.status"),
+    (lambda m: setattr(m, "r_t", []), "progress.r_t"),
+    (lambda m: m.r_t.__setitem__(3, math.inf), "progress.r_t"),
+    (lambda m: setattr(m, "rollout_id", ""), "progress.rollout_id"),
+    (lambda m: setattr(m, "policy_mean", []), "progress.policy_mean"),
+])
+def test_malformed_progress_messages_are_refused_naming_the_field(progress_records, change,
+                                                                  field):
+    m = _wire.progress_to_msg(progress_records[1][0])
+    change(m)
+    with pytest.raises(ValueError, match=field):
+        _wire.msg_to_progress(m)
+    with pytest.raises(ValueError, match="'reason' missing"):
+        _wire.progress_to_msg({"event": "replaced", "rollout_id": "x", "update": 0,
+                               "replaced": 1, "attempt": 1})
+
+
+def test_settings_round_trip_with_the_demonstration_exactly():
+    from std_msgs.msg import String
+
+    from drdmp_core import LearnerSettings, dumps
+    from drdmp_core.tasks import load_fold_script
+
+    settings = LearnerSettings(method="cmu", r=4, ns=3, mf=0, eta=1 / 3 + 7, epsilon=0.1 / 3,
+                               rollouts=5, reuse=2, n_basis=9, seed=2**40 + 3)
+    script = load_fold_script("demo_fold.yaml")  # config/ros/sim.yaml's demonstration
+    m = _cdr(_wire.settings_to_msg(settings, fold_script=script, reject_penalty=10 / 3,
+                                   update=6, session_id="s-3"))
+    back = _wire.msg_to_settings(m)
+    assert back == {"settings": settings, "fold_script": script, "task": "cloth",
+                    "reject_penalty": 10 / 3, "update": 6, "session_id": "s-3"}
+    # the dictionary form is the JSON object of older bags (plus the session's id)
+    json_form = {"task": "cloth", **settings.to_dict(), "fold_script": dataclasses.asdict(script),
+                 "reject_penalty": 10 / 3, "update": 6}
+    assert json.loads(dumps(_wire.settings_record(m))) == {**json.loads(dumps(json_form)),
+                                                           "session_id": "s-3"}
+    assert _wire.settings_record(String(data=dumps(json_form))) == json.loads(dumps(json_form))
+    none = _wire.msg_to_settings(_cdr(_wire.settings_to_msg(
+        LearnerSettings(), fold_script=script, reject_penalty=1.0, update=0)))["settings"]
+    assert none == LearnerSettings() and none.r is None and none.mf is None  # 0: not set
+
+
+@pytest.mark.parametrize("change, field", [
+    (lambda m: setattr(m, "method", "bogus"), "method"),
+    (lambda m: setattr(m, "rollouts", 1), "rollouts"),
+    (lambda m: setattr(m, "epsilon", -1.0), "epsilon"),
+    (lambda m: setattr(m, "reject_penalty", math.nan), "settings.reject_penalty"),
+    (lambda m: m.fold_script.laid.__setitem__(2, math.nan), "settings.fold_script.laid"),
+])
+def test_malformed_settings_messages_are_refused_naming_the_field(change, field):
+    from drdmp_core import LearnerSettings
+    from drdmp_core.tasks import FoldScript
+
+    m = _wire.settings_to_msg(LearnerSettings(), fold_script=FoldScript(), reject_penalty=10.0,
+                              update=0)
+    change(m)
+    with pytest.raises(ValueError, match=field):
+        _wire.msg_to_settings(m)
