@@ -5,9 +5,11 @@ latent sample omega_k and the excitation f_t it applied; a drdmp_interfaces/msg/
 or JSON in std_msgs/String in bags recorded before issue 15: both are read), the learner's
 outcome (``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request
 they are the rewards of; published before the rollout counts, see docs/ros_stack.md) and
-progress messages, the learner's settings (``/learner/settings``) and the policy mean after
-every update. This module only reads them; the replay (the recorded settings: the updates
-reproduced exactly) and the off-policy updates of another method are
+progress messages, the learner's settings (``/learner/settings``, the demonstration included)
+and the policy mean after every update (progress and settings: drdmp_interfaces/msg/
+LearnerProgress and LearnerSettings, or JSON in std_msgs/String in older bags: both are read,
+:func:`drdmp_ros._wire.progress_record`, :func:`drdmp_ros._wire.settings_record`).
+This module only reads them; the replay (the recorded settings: the updates reproduced exactly) and the off-policy updates of another method are
 :func:`drdmp_core.relearn`'s (see its module for what off-policy means here, and
 docs/bags.md).
 

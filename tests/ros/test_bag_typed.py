@@ -26,7 +26,7 @@ pytestmark = pytest.mark.ros
 
 HERE = Path(__file__).resolve().parent
 NAMES = ["DmpSpec", "RolloutRequest", "RolloutResult", "ScoreRequest", "RewardTerms",
-         "UpdateInfo", "LearnerProgress", "LearnerSettings"]
+         "UpdateInfo", "LearnerProgress", "FoldScript", "LearnerSettings"]
 TYPES = [f"drdmp_interfaces/msg/{n}" for n in NAMES]
 COUNT = 3
 
@@ -54,6 +54,10 @@ def test_full_definitions_of_the_typed_messages_are_the_installed_msg_files():
                                                      "MSG: builtin_interfaces/Time"]
     prog = message_definition("drdmp_interfaces/msg/LearnerProgress").text.split(sep)
     assert [p.splitlines()[0] for p in prog[1:]] == ["MSG: drdmp_interfaces/UpdateInfo"]
+    settings = message_definition("drdmp_interfaces/msg/LearnerSettings").text.split(sep)
+    assert settings[1] == ("MSG: drdmp_interfaces/FoldScript\n"
+                           + (share / "msg" / "FoldScript.msg").read_text())
+    assert len(settings) == 2
     # the type hash rosidl generated for the type (the graph's topic_type_hash)
     data = json.loads((share / "msg" / "RolloutRequest.json").read_text())
     expected = next(h["hash_string"] for h in data["type_hashes"]
