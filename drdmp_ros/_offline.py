@@ -5,9 +5,11 @@ latent sample omega_k and the excitation f_t it applied; a drdmp_interfaces/msg/
 or JSON in std_msgs/String in bags recorded before issue 15: both are read), the learner's
 outcome (``/learner/rollout_outcome``: its per-step rewards r_t and the sha256 of the request
 they are the rewards of; published before the rollout counts, see docs/ros_stack.md) and
-progress messages, the learner's settings (``/learner/settings``) and the policy mean after
-every update. This module only reads them; the replay (the recorded settings: the updates
-reproduced exactly) and the off-policy updates of another method are
+progress messages, the learner's settings (``/learner/settings``, the demonstration included)
+and the policy mean after every update (progress and settings: drdmp_interfaces/msg/
+LearnerProgress and LearnerSettings, or JSON in std_msgs/String in older bags: both are read,
+:func:`drdmp_ros._wire.progress_record`, :func:`drdmp_ros._wire.settings_record`).
+This module only reads them; the replay (the recorded settings: the updates reproduced exactly) and the off-policy updates of another method are
 :func:`drdmp_core.relearn`'s (see its module for what off-policy means here, and
 docs/bags.md).
 
@@ -49,11 +51,13 @@ from drdmp_core import (
 __all__ = ["learn_from_bag", "read_session"]
 
 # the keys of /learner/settings that are the node's, not the learner's
-_MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script")
+_MESSAGE_KEYS = ("task", "reject_penalty", "update", "fold_script", "session_id")
 REQUEST, OUTCOME, PROGRESS, SETTINGS = ("/learner/rollout_request", "/learner/rollout_outcome",
                                         "/learner/progress", "/learner/settings")
 _STRING = "std_msgs/msg/String"
 _REQUEST_MSG = "drdmp_interfaces/msg/RolloutRequest"
+_PROGRESS_MSG, _SETTINGS_MSG = ("drdmp_interfaces/msg/LearnerProgress",
+                                "drdmp_interfaces/msg/LearnerSettings")
 
 
 def _stack_namespace(topics, bag_dir) -> str:
@@ -102,6 +106,19 @@ def _typed_request(msg):
         return msg_to_request(msg)
     except (ValueError, TypeError, AttributeError) as exc:
         raise _Skip("invalid request", str(exc)[:120]) from None
+
+
+def _typed_record(msg, name: str) -> dict:
+    """A recorded LearnerProgress or LearnerSettings -> the dictionary form of the JSON
+    messages of older bags (:func:`drdmp_ros._wire.progress_record`,
+    :func:`drdmp_ros._wire.settings_record`)."""
+    from drdmp_ros._wire import progress_record, settings_record
+
+    try:
+        return (progress_record if name == PROGRESS else settings_record)(msg)
+    except (ValueError, TypeError, AttributeError) as exc:
+        what = "progress" if name == PROGRESS else "settings"
+        raise _Skip(f"invalid {what}", str(exc)[:120]) from None
 
 
 def _rewards(value, what: str) -> np.ndarray:
@@ -203,7 +220,10 @@ def read_session(bag_dir) -> dict:
                     by_sha[req.sha256] = req
                     by_id[req.rollout_id][dataclasses.replace(req, attempt=0).sha256] = req
                     continue
-                obj, text = _json_object(m)
+                if (name, m.type) in ((PROGRESS, _PROGRESS_MSG), (SETTINGS, _SETTINGS_MSG)):
+                    obj = _typed_record(m.msg, name)  # bags of typed messages (issue 15)
+                else:
+                    obj, text = _json_object(m)
                 if name == REQUEST:
                     try:
                         req = parse_request(obj)
@@ -307,7 +327,15 @@ def _report_incomplete(requests, rewards, rollouts: int, complete: int, report: 
 
 
 def learn_from_bag(bag_dir, overrides: dict | None = None, *, progress=None) -> dict:
-    """Rerun the recorded updates (module docstring); return the results dictionary."""
+    """Rerun the recorded updates (module docstring); return the results dictionary.
+
+    The demonstration and the replay run with BLAS and OpenMP on one thread
+    (:func:`drdmp_core.experiments.one_blas_thread`), as the nodes that recorded the bag do
+    (:data:`drdmp_ros._stack.NODE_THREADS`): the last bits of a multi-threaded BLAS result
+    differ, and a feasibility decision on such a sample can flip (another sample redrawn), so
+    the rebuilt samples would not be the recorded ones.
+    """
+    from drdmp_core.experiments import one_blas_thread
     from drdmp_core.tasks import ClothFoldTask, ClothTaskConfig, FoldScript
 
     t0 = time.perf_counter()
@@ -320,9 +348,10 @@ def learn_from_bag(bag_dir, overrides: dict | None = None, *, progress=None) -> 
                                for k, v in script.items()}) if script else FoldScript()
     except (AttributeError, TypeError, ValueError) as exc:
         raise ValueError(f"{bag_dir}: /learner/settings: fold_script: {exc}") from None
-    task = ClothFoldTask(ClothTaskConfig(script=script))
-    out = relearn(rec["settings"], rec["epochs"], task, overrides=overrides,
-                  policy=rec["policy"], progress=progress)
+    with one_blas_thread():
+        task = ClothFoldTask(ClothTaskConfig(script=script))
+        out = relearn(rec["settings"], rec["epochs"], task, overrides=overrides,
+                      policy=rec["policy"], progress=progress)
     return {"task": "cloth", "source": "bag", "bag": str(bag_dir), **out,
             "bag_report": rec["report"], "bag_report_lines": rec["report_lines"],
             "wall_s": time.perf_counter() - t0}
