@@ -9,7 +9,8 @@ progress messages, the learner's settings (``/learner/settings``, the demonstrat
 and the policy mean after every update (progress and settings: drdmp_interfaces/msg/
 LearnerProgress and LearnerSettings, or JSON in std_msgs/String in older bags: both are read,
 :func:`drdmp_ros._wire.progress_record`, :func:`drdmp_ros._wire.settings_record`).
-This module only reads them; the replay (the recorded settings: the updates reproduced exactly) and the off-policy updates of another method are
+This module only reads them; the replay (the recorded settings: the updates reproduced
+exactly) and the off-policy updates of another method are
 :func:`drdmp_core.relearn`'s (see its module for what off-policy means here, and
 docs/bags.md).
 

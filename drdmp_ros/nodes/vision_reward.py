@@ -51,9 +51,11 @@ from collections import OrderedDict
 
 from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
 from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
+from drdmp_interfaces.srv import ScoreRollout
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, Image
 
 from drdmp_core import (
@@ -73,6 +75,7 @@ NODE_NAME = "vision_reward"
 # relative names, resolved under the node's namespace (docs/ros_stack.md, "Names")
 REQUEST_TOPIC = "learner/score_request"
 REWARD_TOPIC = "~/reward"
+SCORE_SERVICE = "~/score_rollout"
 CACHE_SIZE = 100
 
 
@@ -120,6 +123,8 @@ class VisionRewardNode(Node):
         # (session, request sha256) -> (request, from_ns, deadline, attempt)
         self.pending: OrderedDict[tuple[str, str], tuple] = OrderedDict()
         self.cache: OrderedDict[tuple[str, str], RewardTermsMsg] = OrderedDict()
+        # (session, request sha256) -> futures of ScoreRollout calls waiting for its answer
+        self.waiting: dict[tuple[str, str], list[Future]] = {}
         self.scores: OrderedDict[int, object] = OrderedDict()  # pair stamp -> its reward
         self.dropped = 0
         self._dropped_told = (0.0, 0)  # (when, how many) the last flood warning
@@ -132,6 +137,7 @@ class VisionRewardNode(Node):
         self.create_subscription(CameraInfo, info, g(self._on_info, "CameraInfo"), qos)
         self.create_subscription(ScoreRequestMsg, REQUEST_TOPIC, g(self._on_request, "request"),
                                  RELIABLE)
+        self.create_service(ScoreRollout, SCORE_SERVICE, self._on_score_call)
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
         self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
         # ROS time going back (a restarted simulator starts its clock anew): the buffered images
@@ -164,10 +170,10 @@ class VisionRewardNode(Node):
         self.get_logger().warning(
             f"ROS time jumped back by {-jump.delta.nanoseconds / 1e9:.3f} s (a restarted "
             f"simulator?): dropped {dropped} buffered images of the old timeline")
-        for key, (req, _, _) in list(self.pending.items()):  # images of the old timeline
+        for key, (req, _, _, attempt) in list(self.pending.items()):  # the old timeline's
             del self.pending[key]
-            self._time_out(req, key, "ROS time jumped back: the images of this rollout will not "
-                           "come")
+            self._time_out(req, key, attempt, "ROS time jumped back: the images of this rollout "
+                           "will not come")
 
     def _reject(self, reason: str) -> None:
         self.rejected += 1
@@ -252,27 +258,74 @@ class VisionRewardNode(Node):
 
     def _on_request(self, msg: ScoreRequestMsg) -> None:
         try:
-            req = msg_to_score_request(msg)
+            self._take(msg)
         except ValueError as exc:
             self._reject(f"score request for {msg.rollout_id[:80]!r}: {exc}")
-            return
+
+    async def _on_score_call(self, request, response):
+        """ScoreRollout: the request is taken as one on the topic (same cache, queue, bounds);
+        the answer is the RewardTerms published for it. Refused or dropped: success false."""
+        try:
+            answer = Future()
+            cached = self._take(request.request, answer)
+            terms = cached if cached is not None else await answer
+        except ValueError as exc:  # malformed: refused, as on the topic
+            self._reject(f"ScoreRollout call for {request.request.rollout_id[:80]!r}: {exc}")
+            response.success, response.message = False, f"refused: {exc}"
+            return response
+        except Exception as exc:  # (guarded cannot wrap a coroutine) never leave it unanswered
+            self.errors += 1
+            self.get_logger().error(f"ScoreRollout callback: unexpected {type(exc).__name__}: "
+                                    f"{exc}")
+            response.success, response.message = False, f"unexpected {type(exc).__name__}"
+            return response
+        if isinstance(terms, str):  # dropped before an answer: why
+            response.success, response.message = False, terms
+        else:
+            response.success, response.terms = True, terms
+        return response
+
+    def _take(self, msg: ScoreRequestMsg, answer: Future | None = None):
+        """Queue a score request (topic or service); ValueError if it does not convert.
+
+        Returns the cached answer for a service call (``answer`` given) of a request already
+        scored, else None; a topic request already scored is answered again on ``~/reward``.
+        ``answer`` gets the RewardTerms message published for the request, or the reason
+        (str) it was dropped.
+        """
+        req = msg_to_score_request(msg)
         key = (req.session, req.sha256)  # what was asked, by whom
         if key in self.cache:
+            if answer is not None:
+                return self.cache[key]
             self.get_logger().info(f"re-publishing the cached result of {req.rollout_id}")
             self.pub.publish(self.cache[key])
-            return
+            return None
+        if answer is not None:
+            self.waiting.setdefault(key, []).append(answer)
         if key in self.pending:
-            return
+            return None
         # the same rollout executed again (another 'after'): the latest request wins
         for k, (other, *_) in list(self.pending.items()):
             if (other.session, other.rollout_id) == (req.session, req.rollout_id):
                 del self.pending[k]
+                self._unanswered(k, f"replaced by a later request for {req.rollout_id} (another "
+                                    f"'after')")
         while len(self.pending) >= self.max_pending:  # the oldest go: a flood holds a request
-            _, (oldest, *_) = self.pending.popitem(last=False)  # only while it lasts
+            k, (oldest, *_) = self.pending.popitem(last=False)  # only while it lasts
             self._drop(oldest)
+            self._unanswered(k, f"dropped: more than max_pending {self.max_pending} requests "
+                                f"waited")
         self.pending[key] = (req, req.after_ns + self.settle_ns, time.monotonic() + self.timeout,
                              int(msg.attempt))
         self._serve()
+        return None
+
+    def _unanswered(self, key, why: str) -> None:
+        """The service calls waiting for ``key``'s answer get ``why`` instead."""
+        for fut in self.waiting.pop(key, ()):
+            if not fut.done():
+                fut.set_result(why)
 
     def _drop(self, req) -> None:
         """The oldest request waiting when ``max_pending`` wait: dropped (not answered; the
@@ -358,6 +411,9 @@ class VisionRewardNode(Node):
         message."""
         msg = reward_terms_to_msg(terms, attempt)
         self.pub.publish(msg)
+        for fut in self.waiting.pop((terms.session, terms.request_sha256), ()):
+            if not fut.done():  # the ScoreRollout calls that asked for it
+                fut.set_result(msg)
         return msg
 
 
