@@ -52,6 +52,7 @@ from collections import OrderedDict
 from drdmp_interfaces.msg import RewardTerms as RewardTermsMsg
 from drdmp_interfaces.msg import ScoreRequest as ScoreRequestMsg
 from drdmp_interfaces.srv import ScoreRollout
+from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
@@ -137,7 +138,11 @@ class VisionRewardNode(Node):
         self.create_subscription(CameraInfo, info, g(self._on_info, "CameraInfo"), qos)
         self.create_subscription(ScoreRequestMsg, REQUEST_TOPIC, g(self._on_request, "request"),
                                  RELIABLE)
-        self.create_service(ScoreRollout, SCORE_SERVICE, self._on_score_call)
+        # a call waits (a coroutine) for its pair; while it waits it holds its callback group,
+        # so it needs a group of its own, reentrant so that other calls are taken meanwhile (one
+        # thread: no callbacks run at the same time)
+        self.create_service(ScoreRollout, SCORE_SERVICE, self._on_score_call,
+                            callback_group=ReentrantCallbackGroup())
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
         self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
         # ROS time going back (a restarted simulator starts its clock anew): the buffered images

@@ -1,5 +1,4 @@
-"""Helper processes of the drdmp_interfaces tests: typed publishers and echoes, a ScoreRollout
-server and client.
+"""Helper processes of the drdmp_interfaces tests: typed publishers and echoes.
 
 ``python tests/ros/interface_processes.py ROLE [options]``; every role prints one JSON object per
 line (``{"event": ...}``) that the tests parse. Message contents are made from a seed by
@@ -7,16 +6,14 @@ line (``{"event": ...}``) that the tests parse. Message contents are made from a
 type travels; :func:`plain` turns a message into JSON with floats as ``float.hex`` (exact).
 
 The ExecuteRollout action is served by the executor itself and tested against it and the
-simulator (tests/ros/test_execute_action.py). The ScoreRollout server here stands in for a
-scorer: no node of the stack serves that service yet (vision_reward answers score requests on
-topics).
+simulator (tests/ros/test_execute_action.py); the ScoreRollout service by vision_reward
+(tests/ros/test_score_service.py).
 """
 
 from __future__ import annotations
 
 import argparse
 import json
-import math
 import random
 import struct
 import sys
@@ -39,7 +36,6 @@ from rosidl_parser.definition import (  # noqa: E402
     NamespacedType,
 )
 
-SERVICE = "/drdmp_test/score_rollout"
 LATCHED = QoSProfile(depth=1, reliability=ReliabilityPolicy.RELIABLE,
                      durability=DurabilityPolicy.TRANSIENT_LOCAL)
 _INTS = {"int8": (-128, 127), "uint8": (0, 255), "int16": (-2**15, 2**15 - 1),
@@ -162,66 +158,7 @@ def echo(args) -> None:
     sys.exit(0 if len(got) == len(args.types) else 1)
 
 
-# ---------------------------------------------------------------------------- the service
-def score_server(args) -> None:
-    from drdmp_interfaces.msg import RewardTerms
-    from drdmp_interfaces.srv import ScoreRollout
-
-    node = Node("drdmp_test_score_server")
-
-    def on_call(request, response):
-        r = request.request
-        t = response.terms
-        t.session_id, t.request_digest = r.session_id, r.request_digest
-        t.rollout_id, t.attempt = r.rollout_id, r.attempt
-        t.after = r.after
-        if r.after.sec == 0 and r.after.nanosec == 0:  # stands in for "no image pair"
-            t.status, t.message = RewardTerms.STATUS_TIMEOUT, "no image pair after 0 s"
-            t.r_color = t.r_depth = t.a = t.b = t.ratio = math.nan
-        else:
-            t.status, t.valid = RewardTerms.STATUS_SCORED, True
-            t.r_color, t.r_depth = 0.25 * r.attempt, r.after.sec + r.after.nanosec * 1e-9
-            t.image_stamp = r.after
-        emit(event="scored", rollout_id=r.rollout_id, status=t.status)
-        return response
-
-    node.create_service(ScoreRollout, SERVICE, on_call)
-    emit(event="ready")
-    try:
-        rclpy.spin(node)
-    except (KeyboardInterrupt, ExternalShutdownException):  # SIGINT / SIGTERM
-        pass
-
-
-def score_client(args) -> None:
-    from drdmp_interfaces.srv import ScoreRollout
-
-    node = Node("drdmp_test_score_client")
-    client = node.create_client(ScoreRollout, SERVICE)
-    if not client.wait_for_service(timeout_sec=args.timeout):
-        emit(event="no_server")
-        sys.exit(1)
-    for sec in (0, 17):
-        req = ScoreRollout.Request()
-        req.request = fill(type(req.request), random.Random(args.seed + sec))
-        req.request.after.sec, req.request.after.nanosec = sec, 250_000_000 if sec else 0
-        emit(event="calling", request=plain(req.request))
-        # rmw_fastrtps may drop an answer while the reply reader is undiscovered: ask again
-        for _ in range(10):
-            future = client.call_async(req)
-            t_end = time.monotonic() + 3.0
-            while not future.done() and time.monotonic() < t_end:
-                rclpy.spin_once(node, timeout_sec=0.05)
-            if future.done():
-                break
-        if not future.done():
-            emit(event="no_answer")
-            sys.exit(1)
-        emit(event="answer", terms=plain(future.result().terms))
-
-
-ROLES = {"publish": publish, "echo": echo, "score_server": score_server,
-         "score_client": score_client}
+ROLES = {"publish": publish, "echo": echo}
 
 
 def main(argv=None) -> None:

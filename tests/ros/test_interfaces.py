@@ -1,8 +1,8 @@
 """drdmp_interfaces over real DDS between separate processes: every typed message published and
-received field for field, and the ScoreRollout service (against a stand-in server: no node of
-the stack serves it yet). The helper processes are tests/ros/interface_processes.py. The
-ExecuteRollout action is tested against the executor itself and the simulator:
-tests/ros/test_execute_action.py."""
+received field for field. The helper processes are tests/ros/interface_processes.py. The
+ExecuteRollout action is tested against the executor itself and the simulator
+(tests/ros/test_execute_action.py), the ScoreRollout service against vision_reward
+(tests/ros/test_score_service.py)."""
 
 from __future__ import annotations
 
@@ -24,7 +24,7 @@ pytestmark = pytest.mark.ros
 
 HELPER = str(Path(__file__).with_name("interface_processes.py"))
 MESSAGES = ["DmpSpec", "RolloutRequest", "RolloutResult", "ScoreRequest", "RewardTerms",
-            "UpdateInfo", "LearnerProgress", "LearnerSettings"]
+            "UpdateInfo", "LearnerProgress", "FoldScript", "LearnerSettings"]
 
 
 def _start(*args: str) -> subprocess.Popen:
@@ -44,36 +44,6 @@ def _events(text: str) -> list[dict]:
 def _stop(proc: subprocess.Popen) -> tuple[list[dict], str]:
     log = finish(proc, signal.SIGTERM, timeout=20)
     return _events(log), log
-
-
-def _wait_ready(proc: subprocess.Popen, timeout: float = 60) -> None:
-    """Read the server's stdout until its ``ready`` event (the rest is read at _stop)."""
-    import selectors
-    import time
-
-    sel = selectors.DefaultSelector()
-    sel.register(proc.stdout, selectors.EVENT_READ)
-    end = time.monotonic() + timeout
-    while time.monotonic() < end:
-        if sel.select(timeout=0.5):
-            line = proc.stdout.readline()
-            if not line:
-                break
-            if line.startswith("{") and json.loads(line).get("event") == "ready":
-                return
-    raise AssertionError(f"server not ready: {proc.poll()=}")
-
-
-def _serve_and_call(server: list[str], client: list[str]):
-    """Start the server role, run the client role against it, stop the server; the client's
-    exit code, events and log, then the server's events and log."""
-    proc = _start(*server)
-    try:
-        _wait_ready(proc)
-        code, ev, log = _run(*client)
-    finally:
-        server_ev, server_log = _stop(proc)
-    return code, ev, log + server_log, server_ev
 
 
 def test_the_interfaces_are_built_into_the_workspace():
@@ -120,20 +90,3 @@ def test_constants_of_the_status_fields():
     # the JSON documents' values (docs/ros_stack.md), so conversions keep their meaning
     assert out.stdout.split() == ["done", "rejected", "failed", "scored", "timeout",
                                   "planning", "waiting", "moving", "stopping"]
-
-
-def test_score_service_round_trip():
-    code, ev, log, _ = _serve_and_call(["score_server"], ["score_client", "--seed", "11"])
-    assert code == 0, log
-    calls = [e["request"] for e in ev if e["event"] == "calling"]
-    answers = [e["terms"] for e in ev if e["event"] == "answer"]
-    assert len(answers) == 2
-    for req, terms in zip(calls, answers, strict=True):
-        for key in ("session_id", "request_digest", "rollout_id", "attempt", "after"):
-            assert terms[key] == req[key]
-    timeout, scored = answers
-    assert timeout["status"] == "timeout" and timeout["valid"] is False
-    assert float.fromhex(timeout["r_color"]) != float.fromhex(timeout["r_color"])  # NaN
-    assert scored["status"] == "scored" and scored["valid"] is True
-    assert float.fromhex(scored["r_depth"]) == 17.25
-    assert scored["image_stamp"] == calls[1]["after"]
