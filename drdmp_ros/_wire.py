@@ -155,10 +155,7 @@ def msg_to_request(m) -> RolloutRequest:
                          y0=_floats("request.y0", m.y0), g=_floats("request.g", m.g),
                          f=f.reshape(shape), attempt=int(m.attempt),
                          session=_text("request.session_id", m.session_id))
-    digest = _text("request.request_digest", m.request_digest)
-    if digest and digest != req.sha256:
-        raise ValueError(f"request.request_digest: {digest[:12]}... is not the sha256 of the "
-                         f"request's content ({req.sha256[:12]}...)")
+    _check_digest("request", m.request_digest, req.sha256)
     return req
 
 
@@ -241,11 +238,16 @@ def msg_to_score_request(m) -> ScoreRequest:
     req = ScoreRequest(rollout_id=_text("score_request.rollout_id", m.rollout_id),
                        after_ns=_ns(m.after, "score_request.after"),
                        session=_text("score_request.session_id", m.session_id))
-    digest = _text("score_request.request_digest", m.request_digest)
-    if digest and digest != req.sha256:
-        raise ValueError(f"score_request.request_digest: {digest[:12]}... is not the sha256 "
-                         f"of the request's content ({req.sha256[:12]}...)")
+    _check_digest("score_request", m.request_digest, req.sha256)
     return req
+
+
+def _check_digest(name: str, digest, sha256: str) -> None:
+    """A non-empty ``{name}.request_digest`` must be the sha256 of the request's content."""
+    digest = _text(f"{name}.request_digest", digest)
+    if digest and digest != sha256:
+        raise ValueError(f"{name}.request_digest: {digest[:12]}... is not the sha256 of the "
+                         f"request's content ({sha256[:12]}...)")
 
 
 # ---------------------------------------------------------------------------- reward terms
