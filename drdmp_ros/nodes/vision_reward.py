@@ -30,7 +30,9 @@ What is taken and kept (issue 14):
   backlog; 0 = no limit, the stack files set 60) are refused before they enter a buffer; both
   buffers (pairs, unpaired images) drop their oldest stamps first. Well-formed pairs from
   another publisher stamped at the current time cannot be told from the camera's:
-  ``buffer_size`` of them displace an older pair.
+  ``buffer_size`` of them displace an older pair. ScoreRollout calls (``~/score_rollout``)
+  join the same queue; at most ``8 x max_pending`` calls wait at once (more are answered
+  ``success: false``, ``busy: ...``), a call already scored is answered from the cache.
 
 A request without images (none
 within ``request_timeout``, or ROS time jumped back: a restarted simulator, whose clock starts
@@ -56,6 +58,7 @@ from rclpy.callback_groups import ReentrantCallbackGroup
 from rclpy.clock import Clock, ClockType, JumpThreshold
 from rclpy.duration import Duration
 from rclpy.node import Node
+from rclpy.qos import QoSProfile, ReliabilityPolicy
 from rclpy.task import Future
 from sensor_msgs.msg import CameraInfo, Image
 
@@ -78,6 +81,7 @@ REQUEST_TOPIC = "learner/score_request"
 REWARD_TOPIC = "~/reward"
 SCORE_SERVICE = "~/score_rollout"
 CACHE_SIZE = 100
+CALLS_PER_PENDING = 8  # ScoreRollout calls that may wait, per request of max_pending
 
 
 class VisionRewardNode(Node):
@@ -141,7 +145,11 @@ class VisionRewardNode(Node):
         # a call waits (a coroutine) for its pair; while it waits it holds its callback group,
         # so it needs a group of its own, reentrant so that other calls are taken meanwhile (one
         # thread: no callbacks run at the same time)
+        # (the history holds the answers of every call that may wait: with the services'
+        # default depth 10, answers completed together beyond 10 were lost)
         self.create_service(ScoreRollout, SCORE_SERVICE, self._on_score_call,
+                            qos_profile=QoSProfile(depth=CALLS_PER_PENDING * self.max_pending,
+                                                   reliability=ReliabilityPolicy.RELIABLE),
                             callback_group=ReentrantCallbackGroup())
         steady = Clock(clock_type=ClockType.STEADY_TIME)  # request timeouts, even with sim time
         self.create_timer(0.2, g(self._serve, "timer"), clock=steady)
@@ -307,6 +315,13 @@ class VisionRewardNode(Node):
             self.pub.publish(self.cache[key])
             return None
         if answer is not None:
+            calls = sum(len(v) for v in self.waiting.values())
+            if calls >= CALLS_PER_PENDING * self.max_pending:  # a flood of calls: refused
+                why = (f"busy: {calls} ScoreRollout calls wait (at most {CALLS_PER_PENDING} x "
+                       f"max_pending {self.max_pending})")
+                self.get_logger().warning(why, throttle_duration_sec=1.0)
+                answer.set_result(why)
+                return None
             self.waiting.setdefault(key, []).append(answer)
         if key in self.pending:
             return None

@@ -47,11 +47,14 @@ class ServiceClient(Client):
 
     def setup(self, n):
         from drdmp_interfaces.srv import ScoreRollout
+        from rclpy.qos import QoSProfile, ReliabilityPolicy
         from rosgraph_msgs.msg import Clock
 
         super().setup(n)
         self.srv = ScoreRollout
-        self.cli = n.create_client(ScoreRollout, SERVICE)
+        # a history for every answer of the flood test (the default depth is 10)
+        self.cli = n.create_client(ScoreRollout, SERVICE, qos_profile=QoSProfile(
+            depth=64, reliability=ReliabilityPolicy.RELIABLE))
         self.clock = n.create_publisher(Clock, "/clock", 10)
 
     def score_msg(self, rollout_id: str, after_ns: int, **fields):
@@ -203,3 +206,32 @@ def test_a_pending_request_is_answered_when_ros_time_jumps_back(camera, client):
     assert "ROS time jumped back by 50.000 s" in out, out
     assert "Traceback" not in out and "callback errors" in out, out
     assert ", 0 callback errors" in out, out
+
+
+def test_a_flood_of_calls_is_bounded_and_answered(client):
+    """At most 8 x max_pending calls wait; one more is answered "busy" at once, the waiting ones
+    get their answer (here "timeout": no camera) and the node keeps serving."""
+    node = NodeProcess("max_pending:=2", "request_timeout:=4.0")
+    try:
+        client.wait_connected(node)
+        client.wait_until_answering("vision_reward")
+        client.spin_until(client.cli.service_is_ready, SERVICE, node=node)
+        waiting = [client.call_async("f-never", T0 + 10**9) for _ in range(16)]
+        end = time.monotonic() + 1.0
+        while time.monotonic() < end:  # the 16 reach the node first (one writer, in order)
+            client.executor.spin_once(timeout_sec=0.05)
+        ok, why, _ = client.answer(client.call_async("f-other", T0), node, "the busy answer")
+        assert not ok and why.startswith("busy: 16 ScoreRollout calls wait (at most 8 x "
+                                         "max_pending 2)"), why
+        assert not any(f.done() for f in waiting)
+        answers = [client.answer(f, node, "a waiting call's answer") for f in waiting]
+        assert all(ok and t["status"] == "timeout" for ok, _, t in answers)
+        # all 16 waited for one request: one timeout on the topic, the same terms in each answer
+        assert len({json.dumps(t, sort_keys=True) for _, _, t in answers}) == 1
+        assert [r["rollout_id"] for r in client.rewards].count("f-never") == 1
+        ok, _, terms = client.answer(client.call_async("f-after", T0), node, "a later call")
+        assert ok and terms["status"] == "timeout"  # served again
+    finally:
+        code = node.stop(signal.SIGINT)
+    assert code == 0, node.output
+    assert "Traceback" not in node.output, node.output
