@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import fcntl
 import os
+import signal
 import tempfile
 from pathlib import Path
 
@@ -48,6 +49,12 @@ def pytest_configure(config: pytest.Config) -> None:
     from threadpoolctl import threadpool_limits
 
     threadpool_limits(limits=1)  # libraries already loaded (environment variables come too late)
+    # A suite started with SIGINT ignored (nohup, a background job of a non-interactive shell)
+    # passes the ignore on to every child, and the tests that press Ctrl-C on a sweep then see
+    # nothing happen (seen: both failed in such a run, pass in a terminal). A Python handler is
+    # reset to the default in an exec'd child, which then installs its KeyboardInterrupt.
+    if signal.getsignal(signal.SIGINT) == signal.SIG_IGN:
+        signal.signal(signal.SIGINT, signal.default_int_handler)
 
 
 def pytest_report_header(config: pytest.Config) -> str:
