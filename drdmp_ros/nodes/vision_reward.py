@@ -329,23 +329,24 @@ class VisionRewardNode(Node):
         for k, (other, *_) in list(self.pending.items()):
             if (other.session, other.rollout_id) == (req.session, req.rollout_id):
                 del self.pending[k]
-                self._unanswered(k, f"replaced by a later request for {req.rollout_id} (another "
-                                    f"'after')")
+                self._answer_calls(k, f"replaced by a later request for {req.rollout_id} "
+                                      f"(another 'after')")
         while len(self.pending) >= self.max_pending:  # the oldest go: a flood holds a request
             k, (oldest, *_) = self.pending.popitem(last=False)  # only while it lasts
             self._drop(oldest)
-            self._unanswered(k, f"dropped: more than max_pending {self.max_pending} requests "
-                                f"waited")
+            self._answer_calls(k, f"dropped: more than max_pending {self.max_pending} "
+                                  f"requests waited")
         self.pending[key] = (req, req.after_ns + self.settle_ns, time.monotonic() + self.timeout,
                              int(msg.attempt))
         self._serve()
         return None
 
-    def _unanswered(self, key, why: str) -> None:
-        """The service calls waiting for ``key``'s answer get ``why`` instead."""
+    def _answer_calls(self, key, answer) -> None:
+        """The ScoreRollout calls waiting for ``key`` get ``answer``: the RewardTerms message
+        published for it, or why there is none (str)."""
         for fut in self.waiting.pop(key, ()):
             if not fut.done():
-                fut.set_result(why)
+                fut.set_result(answer)
 
     def _drop(self, req) -> None:
         """The oldest request waiting when ``max_pending`` wait: dropped (not answered; the
@@ -431,9 +432,7 @@ class VisionRewardNode(Node):
         message."""
         msg = reward_terms_to_msg(terms, attempt)
         self.pub.publish(msg)
-        for fut in self.waiting.pop((terms.session, terms.request_sha256), ()):
-            if not fut.done():  # the ScoreRollout calls that asked for it
-                fut.set_result(msg)
+        self._answer_calls((terms.session, terms.request_sha256), msg)
         return msg
 
 

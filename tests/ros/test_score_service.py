@@ -25,10 +25,10 @@ from test_vision_reward_node import (
     render,
 )
 
-from drdmp_core import ScoreRequest, load_vision_params, vision_reward
+from drdmp_core import load_vision_params, vision_reward
 from drdmp_core.sim import PinholeCamera, load_camera_params
 from drdmp_ros._msgs import ns_to_stamp
-from drdmp_ros._wire import msg_to_reward_terms, score_request_to_msg
+from drdmp_ros._wire import msg_to_reward_terms
 
 pytestmark = pytest.mark.ros
 
@@ -57,12 +57,6 @@ class ServiceClient(Client):
             depth=64, reliability=ReliabilityPolicy.RELIABLE))
         self.clock = n.create_publisher(Clock, "/clock", 10)
 
-    def score_msg(self, rollout_id: str, after_ns: int, **fields):
-        msg = score_request_to_msg(ScoreRequest(rollout_id=rollout_id, after_ns=after_ns))
-        for name, value in fields.items():
-            setattr(msg, name, value)
-        return msg
-
     def call_async(self, rollout_id: str, after_ns: int, **fields):
         return self.cli.call_async(self.srv.Request(request=self.score_msg(rollout_id, after_ns,
                                                                            **fields)))
@@ -73,20 +67,6 @@ class ServiceClient(Client):
         res = fut.result()
         terms = json.loads(msg_to_reward_terms(res.terms).to_json()) if res.success else None
         return res.success, res.message, terms
-
-    def first_answer(self, rollout_id: str, after_ns: int, node):
-        """Call until an answer comes: rmw_fastrtps drops an answer to a client its server has
-        not discovered yet (the request is idempotent: a repeat joins the same wait)."""
-        self.spin_until(self.cli.service_is_ready, SERVICE, node=node)
-        for _ in range(20):
-            fut = self.call_async(rollout_id, after_ns)
-            end = time.monotonic() + 3.0
-            while not fut.done() and time.monotonic() < end:
-                self.executor.spin_once(timeout_sec=0.05)
-            if fut.done():
-                return self.answer(fut, node, rollout_id)
-            self.cli.remove_pending_request(fut)
-        pytest.fail(f"no answer of {SERVICE}:\n{node.output}")
 
     def publish_clock(self, ns: int):
         from rosgraph_msgs.msg import Clock
@@ -114,7 +94,10 @@ def test_score_rollout_service_answers_scored_cached_timeout_refused_and_replace
         client.wait_connected(node)
         client.publish_info(camera)
         client.publish_pair(rgb, depth, t1)
-        ok, why, terms = client.first_answer("s-folded", t1, node)
+        # (rmw_fastrtps drops an answer to a client its server has not discovered yet: once a
+        # parameter call came back, calls are answered)
+        client.wait_until_answering("vision_reward")
+        ok, why, terms = client.answer(client.call_async("s-folded", t1), node, "s-folded")
         assert ok and why == "", why
         assert terms["status"] == "scored" and terms["rollout_id"] == "s-folded"
         assert_terms(terms, expected, t1)
@@ -178,6 +161,7 @@ def test_a_pending_request_is_answered_when_ros_time_jumps_back(camera, client):
                 client.executor.spin_once(timeout_sec=0.05)
 
         hold_clock(now, 2.0)  # the node's ROS time is `now`
+        client.wait_until_answering("vision_reward")
         client.request("j-topic", now + 10 * 10**9)  # waits for a pair that will not come
         call = client.call_async("j-call", now + 20 * 10**9)
         hold_clock(now, 2.0)
@@ -204,8 +188,7 @@ def test_a_pending_request_is_answered_when_ros_time_jumps_back(camera, client):
     out = node.output
     assert code == 0, out
     assert "ROS time jumped back by 50.000 s" in out, out
-    assert "Traceback" not in out and "callback errors" in out, out
-    assert ", 0 callback errors" in out, out
+    assert "Traceback" not in out and ", 0 callback errors" in out, out
 
 
 def test_a_flood_of_calls_is_bounded_and_answered(client):

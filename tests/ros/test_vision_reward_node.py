@@ -133,10 +133,8 @@ class Client(RosClient):
                               .append(json.loads(msg_to_reward_terms(m).to_json())), QOS)
 
     def spin_until(self, condition, what: str, timeout: float = DEADLINE, node=None):
-        try:
-            super().spin_until(condition, what, timeout, node)
-        except AssertionError as exc:
-            pytest.fail(str(exc))
+        # (an AssertionError on a timeout, as RosClient's: its ``call`` resends on one)
+        super().spin_until(condition, what, timeout, node)
 
     def wait_connected(self, node):
         pubs = (self.color, self.depth, self.info, self.request_pub)
@@ -152,12 +150,17 @@ class Client(RosClient):
         self.info.publish(camera_info_from_K(camera.K, width or camera.width,
                                              height or camera.height, "cam"))
 
-    def request(self, rollout_id: str, after_ns: int, **fields):
-        """Publish a score request (``fields``: message fields set to other values)."""
+    @staticmethod
+    def score_msg(rollout_id: str, after_ns: int, **fields) -> ScoreRequestMsg:
+        """A score request (``fields``: message fields set to other values)."""
         msg = score_request_to_msg(ScoreRequest(rollout_id=rollout_id, after_ns=after_ns))
         for name, value in fields.items():
             setattr(msg, name, value)
-        self.request_pub.publish(msg)
+        return msg
+
+    def request(self, rollout_id: str, after_ns: int, **fields):
+        """Publish a score request (see :meth:`score_msg`)."""
+        self.request_pub.publish(self.score_msg(rollout_id, after_ns, **fields))
 
     def reward(self, rollout_id: str, node, count: int = 1) -> dict:
         """Wait for the ``count``-th reward of ``rollout_id``; return it."""
