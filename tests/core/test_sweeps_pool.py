@@ -90,8 +90,13 @@ def test_a_dead_worker_is_an_error_not_a_hang():
         deadline = time.monotonic() + 120
         while time.monotonic() < deadline:
             workers = _spawned_children(me)
-            # past its imports, the worker holds a run
-            if workers and workers[0].cpu_times().user > 2.0:
+            # the worker holds a run once it has sent a result: the result queue's feeder thread
+            # starts with its first put, and it takes the next run at once. (A CPU-time mark of
+            # 2 s was no sign: measured here, the first result came at 2.5 s of the worker's
+            # CPU, imports included; where imports take longer, a kill at 2 s meets a worker
+            # holding nothing and the sweep rightly completes: "DID NOT RAISE", once in six
+            # full runs.)
+            if workers and workers[0].num_threads() >= 2:
                 workers[0].kill()
                 return
             time.sleep(0.05)
